@@ -1,0 +1,1 @@
+"""The `avatar` command line: a thin layer over engine/, daemon/ and tui/."""

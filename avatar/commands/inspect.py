@@ -1,0 +1,50 @@
+"""avatar inspect FILE [--json]"""
+
+from __future__ import annotations
+
+import json
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("inspect", help="show a BVH file's joints, channels, frames and warnings")
+    p.add_argument("file")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(run=run)
+
+
+def describe(motion) -> dict:
+    return {
+        "joints": [
+            {"name": n, "parent": (motion.names[p] if p >= 0 else None), "channels": list(ch)}
+            for n, p, ch in zip(motion.names, motion.parents.tolist(), motion.channels)
+        ],
+        "num_joints": motion.num_joints,
+        "num_channels": sum(len(c) for c in motion.channels),
+        "frames": motion.num_frames,
+        "frame_time": motion.frame_time,
+        "fps": motion.fps,
+        "duration": motion.duration,
+        "end_sites": int(len(motion.end_parents)),
+        "warnings": list(motion.warnings),
+    }
+
+
+def run(args) -> int:
+    import engine
+    from avatar.text import printable
+
+    m = engine.load_bvh(args.file)
+    d = describe(m)
+    if args.json:
+        print(json.dumps(d, indent=2))
+        return 0
+    print(f"{printable(args.file)}")
+    print(f"  joints {d['num_joints']}, channels {d['num_channels']}, end sites {d['end_sites']}")
+    print(f"  frames {d['frames']}, frame time {d['frame_time']:.7g} s ({d['fps']:.4g} fps), duration {d['duration']:.3f} s")
+    depth = {}
+    for j, n, p, ch in zip(range(m.num_joints), m.names, m.parents.tolist(), m.channels):
+        depth[j] = 0 if p < 0 else depth[p] + 1
+        print(f"  {'  ' * depth[j]}{printable(n)}  [{' '.join(ch)}]")
+    for w in d["warnings"]:
+        print(f"  warning: {printable(w)}")
+    return 0

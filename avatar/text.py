@@ -1,0 +1,12 @@
+"""Showing names read from files: they are data, never markup."""
+
+from __future__ import annotations
+
+import re
+
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
+
+
+def printable(name: str) -> str:
+    """Escape control characters (terminal escapes, newlines) as \\xNN."""
+    return _CONTROL.sub(lambda m: "\\x%02x" % ord(m.group()), name)

@@ -1,0 +1,12 @@
+"""avatar's engine: BVH, kinematics, conversion to the maximal skeleton, motion graphs.
+
+numpy, scipy and the standard library only. Rendering lives in engine.render,
+imported lazily by whoever needs it.
+"""
+
+from .bvh import BvhError, load_bvh, parse_bvh, save_bvh
+from .motion import Motion
+
+__version__ = "0.1.0"
+
+__all__ = ["BvhError", "Motion", "load_bvh", "parse_bvh", "save_bvh", "__version__"]

@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# Set up a fresh Debian 12 machine for avatar: Debian libraries, a venv, the package.
+#   scripts/setup.sh run    what `make run` needs (EGL/Mesa for the renderer)
+#   scripts/setup.sh test   also what the tests need (ImageMagick, tmux, Blender)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+mode=${1:-run}
+VENV=${VENV:-.venv}
+PYTHON=${PYTHON:-python3}
+
+debs=(libegl1 libgl1 libegl-mesa0 libgles2 libgbm1)
+[[ $mode == test ]] && debs+=(imagemagick tmux blender)
+
+missing=()
+for d in "${debs[@]}"; do
+  dpkg-query -W -f='${Status}' "$d" 2>/dev/null | grep -q "install ok installed" || missing+=("$d")
+done
+if ((${#missing[@]})); then
+  if [[ $(id -u) == 0 ]]; then
+    echo "setup: installing Debian packages: ${missing[*]}"
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get update -qq >/dev/null
+    apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+  else
+    echo "setup: missing Debian packages; run:  sudo apt-get install -y ${missing[*]}" >&2
+  fi
+fi
+
+if [[ ! -x $VENV/bin/python ]]; then
+  echo "setup: creating $VENV"
+  "$PYTHON" -m venv "$VENV"
+fi
+stamp=$VENV/.avatar-installed-$mode
+want=$(sha256sum pyproject.toml | cut -c1-16)
+if [[ ! -f $stamp || $(cat "$stamp") != "$want" ]]; then
+  echo "setup: installing avatar into $VENV"
+  "$VENV/bin/python" -m pip install -q --upgrade pip >/dev/null
+  if [[ $mode == test ]]; then extra="[test,bench]"; else extra=""; fi
+  "$VENV/bin/python" -m pip install -q -e ".$extra"
+  echo "$want" > "$stamp"
+fi
