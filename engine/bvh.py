@@ -529,6 +529,8 @@ def format_bvh(motion: Motion, orders: list[str] | None = None) -> str:
 
     # iterative depth-first walk in file order; End Sites after a joint's children
     stack: list = [("open", 0, 0)]
+    file_order: list[int] = []  # joints as written (depth first), which may differ from motion order
+    trans0 = motion.local_translations()[0] if motion.num_frames else motion.offsets
     while stack:
         kind, x, d = stack.pop()
         ind = "\t" * d
@@ -540,7 +542,12 @@ def format_bvh(motion: Motion, orders: list[str] | None = None) -> str:
             j = x
             out.append(ind + ("ROOT " if motion.parents[j] < 0 else "JOINT ") + names[j])
             out.append(ind + "{")
+            file_order.append(j)
             off = np.zeros(3) if motion.parents[j] < 0 else motion.offsets[j]
+            if motion.parents[j] >= 0 and layout[j][0] in POSITION_CHANNELS:
+                # position channels are absolute (what Blender reads); an OFFSET equal
+                # to frame 0 tells our reader so
+                off = trans0[j]
             out.append(ind + "\tOFFSET " + f(off))
             out.append(ind + f"\tCHANNELS {len(layout[j])} " + " ".join(layout[j]))
             stack.append(("close", j, d))
@@ -552,6 +559,8 @@ def format_bvh(motion: Motion, orders: list[str] | None = None) -> str:
     out.append(f"Frames: {motion.num_frames}")
     out.append("Frame Time: %.10g" % motion.frame_time)
     values = motion_channel_values(motion, layout)
+    start = np.cumsum([0] + [len(ch) for ch in layout])
+    values = values[:, [c for j in file_order for c in range(start[j], start[j + 1])]]
     return "\n".join(out) + "\n" + _format_rows(values)
 
 
@@ -577,7 +586,7 @@ def motion_channel_values(motion: Motion, layout: list[tuple[str, ...]]) -> np.n
         for c in ch:
             if c in POSITION_CHANNELS:
                 a = "XYZ".index(c[0])
-                v = trans[:, j, a] if j == 0 else trans[:, j, a] - motion.offsets[j, a]
+                v = trans[:, j, a]  # absolute: root world position, other joints local translation
                 cols.append(v)
             else:
                 cols.append(eul[:, j, r])
