@@ -79,21 +79,36 @@ def import_bvh_armature(context, path: str, frame_start: int = 1):
     info = read_bvh_frame_info(path)
     if info.frame_time is None or not (info.frame_time > 0 and math.isfinite(info.frame_time)):
         raise RuntimeError(f"{path}: no positive 'Frame Time:' in its MOTION section")
+    from bpy_extras.io_utils import axis_conversion
+    from io_anim_bvh import import_bvh
+
+    errors: list[str] = []
+
+    def report(kind, message):
+        if "ERROR" in kind:
+            errors.append(str(message))
+
     before = set(bpy.data.objects)
-    result = bpy.ops.import_anim.bvh(
-        filepath=path,
-        target="ARMATURE",
-        frame_start=frame_start,
-        update_scene_fps=False,
-        update_scene_duration=False,
-        use_fps_scale=False,
-        global_scale=1.0,
-        rotate_mode="NATIVE",
-        axis_forward="-Z",
-        axis_up="Y",
-    )
-    if "FINISHED" not in result:
-        raise RuntimeError(f"Blender's BVH importer did not finish on {path}")
+    try:
+        # what File > Import > Motion Capture (.bvh) runs, with its default axes and options
+        result = import_bvh.load(
+            context,
+            path,
+            target="ARMATURE",
+            rotate_mode="NATIVE",
+            global_scale=1.0,
+            use_cyclic=False,
+            frame_start=frame_start,
+            global_matrix=axis_conversion(from_forward="-Z", from_up="Y").to_4x4(),
+            use_fps_scale=False,
+            update_scene_fps=False,
+            update_scene_duration=False,
+            report=report,
+        )
+    except Exception as exc:  # its parser raises bare Exception, IndexError, ValueError...
+        raise RuntimeError(f"Blender's BVH importer cannot read {path}: {type(exc).__name__}: {exc}") from None
+    if errors or "FINISHED" not in result:
+        raise RuntimeError(f"Blender's BVH importer failed on {path}: {'; '.join(errors) or result}")
     new = [o for o in bpy.data.objects if o not in before and o.type == "ARMATURE"]
     if not new:
         raise RuntimeError(f"Blender's BVH importer made no armature from {path}")
