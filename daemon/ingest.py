@@ -1,0 +1,281 @@
+"""The one ingest function: `ingest_file(path, archive_root)`.
+
+The watcher, `avatar daemon --once` and the tests all call it (the TUI starts the daemon
+instead, it never imports daemon/). Idempotent: calling it again on an unchanged file
+does nothing. It waits for the file to settle, keys it by sha256 (same content under a
+new name is a duplicate; a file whose content reappears under a new name after its old
+name vanished is a rename), parses and converts it in a worker process, and records the
+result in the index in one transaction. A path that no longer exists loses its entry.
+Originals are only ever read.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sqlite3
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+from engine import archive
+from engine.archive import Entry
+
+from . import stability, worker
+
+IGNORED_SUFFIXES = (".part", "~", ".tmp", ".swp", ".crdownload", ".partial")
+FINAL = ("ok", "error", "duplicate")
+
+
+@dataclass(frozen=True)
+class IngestResult:
+    path: str  # display path relative to the archive
+    action: str  # ok | error | duplicate | renamed | unchanged | removed | gone | ignored | unstable
+    entry: Entry | None = None
+    seconds: float = 0.0
+
+    def describe(self) -> str:
+        e = self.entry
+        if self.action in ("ok", "renamed", "duplicate", "unchanged") and e is not None and e.frames is not None:
+            extra = f"{e.joints} joints, {e.frames} frames, {e.convention or 'unconverted'}"
+            if self.action == "duplicate":
+                extra += f", same content as {e.duplicate_of}"
+            return extra
+        if self.action == "error" and e is not None:
+            return e.error or ""
+        return ""
+
+
+def is_candidate(rel: bytes) -> bool:
+    """An original BVH: not hidden (nor under a hidden folder like .avatar/), not a temporary name."""
+    parts = rel.split(b"/")
+    if any(p.startswith(b".") or not p for p in parts):
+        return False
+    name = parts[-1].lower()
+    return name.endswith(b".bvh") and not name.endswith(tuple(s.encode() for s in IGNORED_SUFFIXES))
+
+
+def sha256_of(path: bytes, chunk: int = 1 << 20) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while block := fh.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+def converted_rel(sha: str) -> str:
+    return f"{archive.DATA_DIR}/converted/{sha}.bvh"
+
+
+def thumbnail_rel(sha: str) -> str:
+    return f"{archive.DATA_DIR}/thumbs/{sha}.png"
+
+
+def _abs(root: bytes, rel: str | bytes) -> bytes:
+    return os.path.join(root, os.fsencode(rel))
+
+
+def _collect_garbage(conn: sqlite3.Connection, root: bytes, sha: str | None) -> None:
+    """Delete the converted file and thumbnail of content no entry refers to any more."""
+    if sha and not archive.sha256_in_use(conn, sha):
+        for rel in (converted_rel(sha), thumbnail_rel(sha)):
+            try:
+                os.unlink(_abs(root, rel))
+            except FileNotFoundError:
+                pass
+
+
+def _remove(conn: sqlite3.Connection, root: bytes, rel: bytes) -> Entry | None:
+    """Drop `rel`'s entry; a duplicate of it takes over as the holder of its content."""
+    with archive.write_transaction(conn):
+        old = archive.remove_entry(conn, rel)
+        if old is not None and old.status in ("ok", "error"):
+            for dup in archive.entries_with_sha256(conn, old.sha256):
+                if dup.status == "duplicate" and os.path.isfile(_abs(root, dup.path_bytes)):
+                    archive.put_entry(conn, replace(old, path=dup.path, category=dup.category,
+                                                    path_bytes=dup.path_bytes, size=dup.size,
+                                                    mtime_ns=dup.mtime_ns, created_at=dup.created_at))
+                    conn.execute("UPDATE entries SET duplicate_of = ? WHERE duplicate_of = ?", (dup.path, old.path))
+                    break
+    if old is not None:
+        _collect_garbage(conn, root, old.sha256)
+    return old
+
+
+def _holder(conn: sqlite3.Connection, root: bytes, sha: str, rel: bytes) -> tuple[Entry | None, Entry | None]:
+    """(an entry elsewhere holding this content whose file still exists, one whose file is gone)."""
+    alive = vanished = None
+    for e in archive.entries_with_sha256(conn, sha):
+        if e.path_bytes == rel or e.status not in ("ok", "error"):
+            continue
+        if os.path.isfile(_abs(root, e.path_bytes)):
+            alive = alive or e
+        else:
+            vanished = vanished or e
+    return alive, vanished
+
+
+def _duplicate_of(holder: Entry, rel: bytes, sig: stability.Signature) -> Entry:
+    return replace(holder, path=archive.display_path(rel), category=archive.category_of(rel), path_bytes=rel,
+                   status="duplicate", duplicate_of=holder.path, size=sig.size, mtime_ns=sig.mtime_ns,
+                   created_at=0.0, ingest_seconds=None)
+
+
+def is_up_to_date(root: bytes, entry: Entry | None, sig: stability.Signature | None) -> bool:
+    """The entry matches the file's size and mtime and nothing it names is missing."""
+    if entry is None or sig is None or entry.status not in FINAL:
+        return False
+    if (entry.size, entry.mtime_ns) != (sig.size, sig.mtime_ns):
+        return False
+    return entry.converted_path is None or os.path.isfile(_abs(root, entry.converted_path))
+
+
+def ingest_file(path: str | bytes | os.PathLike, archive_root: str | os.PathLike, *,
+                conn: sqlite3.Connection | None = None, limits: worker.Limits = worker.Limits(),
+                quiet: float = stability.DEFAULT_QUIET,
+                on_recorded: Callable[[Entry], None] | None = None) -> IngestResult:
+    """Bring the index in line with the file at `path` (absolute, or relative to the archive).
+
+    `quiet`: seconds the file must stay unchanged first (0 when the caller already waited).
+    `on_recorded(entry)`: called once the entry is committed, before the thumbnail is tried.
+    """
+    t0 = time.perf_counter()
+    root = os.path.abspath(os.fsencode(archive_root))
+    rel = archive.relative_path_bytes(archive_root, path)
+    shown = archive.display_path(rel)
+    if not is_candidate(rel):
+        return IngestResult(shown, "ignored")
+    own = conn is None
+    if own:
+        conn = archive.open_index(archive_root)
+    try:
+        return _ingest(conn, root, rel, shown, limits, quiet, on_recorded, t0)
+    finally:
+        if own:
+            conn.close()
+
+
+def _ingest(conn, root, rel, shown, limits, quiet, on_recorded, t0) -> IngestResult:
+    full = _abs(root, rel)
+    took = lambda: time.perf_counter() - t0  # noqa: E731
+    sig = stability.wait_until_stable(full, quiet) if quiet > 0 else stability.signature_of(full)
+    if sig is None:
+        old = _remove(conn, root, rel)
+        return IngestResult(shown, "removed" if old else "gone", old, took())
+    existing = archive.get_entry(conn, rel)
+    if is_up_to_date(root, existing, sig):
+        return IngestResult(shown, "unchanged", existing, took())
+    try:
+        sha = sha256_of(full)
+    except OSError:
+        return IngestResult(shown, "unstable", existing, took())
+    if stability.signature_of(full) != sig:
+        return IngestResult(shown, "unstable", existing, took())
+    old_sha = existing.sha256 if existing else None
+
+    def finish(entry: Entry, action: str) -> IngestResult:
+        if old_sha != sha:
+            _collect_garbage(conn, root, old_sha)
+        if on_recorded is not None:
+            on_recorded(entry)
+        return IngestResult(shown, action, entry, took())
+
+    if existing is not None and existing.sha256 == sha and existing.status in FINAL and is_up_to_date(
+            root, replace(existing, size=sig.size, mtime_ns=sig.mtime_ns), sig):
+        entry = replace(existing, size=sig.size, mtime_ns=sig.mtime_ns)  # touched, same content
+        with archive.write_transaction(conn):
+            archive.put_entry(conn, entry)
+        return IngestResult(shown, "unchanged", entry, took())
+
+    with archive.write_transaction(conn):
+        alive, vanished = _holder(conn, root, sha, rel)
+        if alive is None and vanished is not None:  # the same content moved here: keep its entry
+            archive.rename_entry(conn, vanished.path_bytes, rel)
+            entry = replace(archive.get_entry(conn, rel), size=sig.size, mtime_ns=sig.mtime_ns)
+            archive.put_entry(conn, entry)
+            action = "renamed"
+        elif alive is not None:
+            entry = _duplicate_of(alive, rel, sig)
+            archive.put_entry(conn, entry)
+            action = "duplicate"
+        else:
+            entry = archive.new_entry(rel, "pending", sha256=sha, size=sig.size, mtime_ns=sig.mtime_ns,
+                                      created_at=existing.created_at if existing else 0.0)
+            archive.put_entry(conn, entry)
+            action = None
+    if action is not None:
+        return finish(archive.get_entry(conn, rel) or entry, action)
+
+    # parse and convert in a worker process
+    for sub in ("converted", "thumbs"):
+        os.makedirs(os.path.join(root, archive.DATA_DIR.encode(), sub.encode()), exist_ok=True)
+    converted_out = os.fsdecode(_abs(root, converted_rel(sha)))
+    thumb_rel = thumbnail_rel(sha)
+    have_thumb = os.path.isfile(_abs(root, thumb_rel))
+    recorded: list[Entry] = []
+
+    def record(result: worker.ParseResult) -> None:
+        with archive.write_transaction(conn):
+            alive, _ = _holder(conn, root, sha, rel)  # another ingest may have finished the same content
+            if alive is not None:
+                entry = _duplicate_of(alive, rel, sig)
+            else:
+                entry = archive.new_entry(
+                    rel, "ok" if result.error is None else "error", error=result.error, sha256=sha,
+                    size=sig.size, mtime_ns=sig.mtime_ns, frames=result.frames, joints=result.joints,
+                    fps=result.fps, duration=result.duration, convention=result.convention,
+                    converted_path=converted_rel(sha) if result.converted else None,
+                    thumbnail_path=thumb_rel if (have_thumb and result.converted) else None,
+                    warnings=result.warnings, ingest_seconds=took(),
+                    created_at=existing.created_at if existing else 0.0)
+            archive.put_entry(conn, entry)
+        recorded.append(archive.get_entry(conn, rel) or entry)
+        if on_recorded is not None:
+            on_recorded(recorded[-1])
+
+    _, thumb = worker.parse_and_convert(full, converted_out, None if have_thumb else os.fsdecode(_abs(root, thumb_rel)),
+                                        limits, on_parsed=record)
+    if not recorded:  # the worker failed before reporting (record() is always called otherwise)
+        raise AssertionError("worker returned without a result")
+    entry = recorded[-1]
+    if thumb is not None and thumb.ok:
+        with archive.write_transaction(conn):
+            archive.set_thumbnail(conn, sha, thumb_rel)
+        entry = archive.get_entry(conn, rel) or entry
+    if old_sha != sha:
+        _collect_garbage(conn, root, old_sha)
+    return IngestResult(shown, "duplicate" if entry.status == "duplicate" else entry.status, entry, took())
+
+
+def ingest_move(src: str | bytes, dest: str | bytes, archive_root: str | os.PathLike, **kw) -> list[IngestResult]:
+    """A rename inside the archive: the entry follows the file, then both paths are checked."""
+    root = os.path.abspath(os.fsencode(archive_root))
+    a = archive.relative_path_bytes(archive_root, src)
+    b = archive.relative_path_bytes(archive_root, dest)
+    conn = kw.pop("conn", None) or archive.open_index(archive_root)
+    if is_candidate(a) and is_candidate(b) and not os.path.exists(_abs(root, a)):
+        with archive.write_transaction(conn):
+            if archive.get_entry(conn, a) is not None:
+                archive.rename_entry(conn, a, b)
+    return [ingest_file(dest, archive_root, conn=conn, **kw), ingest_file(src, archive_root, conn=conn, **kw)]
+
+
+def paths_needing_ingest(archive_root: str | os.PathLike, conn: sqlite3.Connection) -> list[bytes]:
+    """The reconciliation scan: originals that are new, changed, pending or whose generated
+    files are missing, and entries whose originals are gone. Relative paths, sorted."""
+    root = os.path.abspath(os.fsencode(archive_root))
+    known = {e.path_bytes: e for e in archive.list_entries(conn)}
+    todo: list[bytes] = []
+    seen: set[bytes] = set()
+    for dirpath, dirnames, filenames in os.walk(root):
+        dirnames[:] = sorted(d for d in dirnames if not d.startswith(b"."))
+        for name in sorted(filenames):
+            full = os.path.join(dirpath, name)
+            rel = os.path.relpath(full, root).replace(os.sep.encode(), b"/")
+            if not is_candidate(rel):
+                continue
+            seen.add(rel)
+            if not is_up_to_date(root, known.get(rel), stability.signature_of(full)):
+                todo.append(rel)
+    todo.extend(rel for rel in known if rel not in seen)
+    return sorted(todo)

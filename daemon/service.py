@@ -1,0 +1,272 @@
+"""The daemon's loop: lock, start-up scan, supervised observer, settle, ingest, HTML.
+
+One main thread owns the decisions (which path to ingest when, when to rescan, when to
+write index.html); a few worker threads each run `ingest_file` with their own connection
+(SQLite serialises their short write transactions; the lock file keeps other daemons out).
+Every event, result and signal arrives on one queue. Stop with SIGINT or SIGTERM.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import queue
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+
+from avatar.text import printable
+from engine import archive
+
+from . import html, ingest, stability, watcher, worker
+
+log = logging.getLogger("avatar.daemon")
+
+
+@dataclass(frozen=True)
+class Settings:
+    quiet: float = stability.DEFAULT_QUIET  # seconds a file must stay unchanged
+    rescan_every: float = 60.0  # periodic reconciliation scan
+    workers: int = 2  # ingests in parallel
+    polling: bool = False  # PollingObserver (network filesystems)
+    poll_interval: float = 1.0
+    html_quiet: float = 0.1  # index.html: after changes stop this long...
+    html_longest: float = 1.0  # ...or at least this often during a burst
+    stop_grace: float = 5.0  # on SIGTERM, wait this long for running ingests
+    limits: worker.Limits = field(default_factory=worker.Limits)
+
+
+@dataclass(frozen=True)
+class _Done:
+    key: bytes
+    results: list
+
+
+@dataclass(frozen=True)
+class _Recorded:
+    path: str
+
+
+@dataclass(frozen=True)
+class _Job:
+    key: bytes  # absolute path
+    moved_from: bytes | None = None
+
+
+def _log_result(r: ingest.IngestResult) -> None:
+    if r.action in ("ignored", "gone", "unchanged"):
+        log.debug("%s %s", r.action, printable(r.path))
+        return
+    detail = r.describe()
+    log.info("%s %s%s (%.2f s)", r.action, printable(r.path), f": {printable(detail)}" if detail else "", r.seconds)
+
+
+class Service:
+    """A running daemon for one archive (it has a lifecycle, so it is a class)."""
+
+    def __init__(self, archive_root: str | os.PathLike, settings: Settings = Settings()):
+        self.root = os.path.abspath(os.fspath(archive_root))
+        self.root_b = os.fsencode(self.root)
+        self.settings = settings
+        self.inbox: queue.Queue = queue.Queue()
+        self.jobs: queue.Queue = queue.Queue()
+        self.tracker = stability.StabilityTracker(settings.quiet)
+        self.debounce = html.Debouncer(settings.html_quiet, settings.html_longest)
+        self.in_flight: set[bytes] = set()
+        self.again: set[bytes] = set()
+        self.moved_from: dict[bytes, bytes] = {}
+        self.stopping = False
+        self.observer = None
+        self.conn = None
+        self.lock = None
+        self.next_rescan = 0.0
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def stop(self, *_args) -> None:
+        self.stopping = True  # a flag only: safe from a signal handler
+
+    def run(self) -> int:
+        self.lock = archive.DaemonLock(self.root)
+        try:
+            self.conn = archive.open_index(self.root)
+            for sub in ("converted", "thumbs"):
+                os.makedirs(os.path.join(self.root, archive.DATA_DIR, sub), exist_ok=True)
+            for _ in range(max(1, self.settings.workers)):
+                threading.Thread(target=self._work, daemon=True, name="ingest").start()
+            self._start_observer()
+            self._rescan("start-up")
+            html.write_index(self.root, self.conn)
+            log.info("watching %s (pid %d, %s)", printable(self.root), os.getpid(),
+                     "polling" if self.settings.polling else "inotify")
+            self._loop()
+            self._drain(self.settings.stop_grace)
+            html.write_index(self.root, self.conn)
+            log.info("stopped")
+            return 0
+        finally:
+            if self.observer is not None:
+                self.observer.stop()
+            if self.conn is not None:
+                self.conn.close()
+            self.lock.release()
+
+    def _start_observer(self) -> None:
+        handler = watcher.EnqueueHandler(self.inbox, self.root)
+        self.observer = watcher.start_observer(self.root, handler, self.settings.polling, self.settings.poll_interval)
+
+    def _supervise(self) -> None:
+        if self.observer is not None and not self.observer.is_alive():
+            log.warning("the file observer stopped; restarting it and rescanning")
+            try:
+                self._start_observer()
+            except Exception:  # noqa: BLE001
+                log.exception("cannot restart the observer (retrying; periodic rescans continue)")
+                self.observer = None
+            self.inbox.put(watcher.Rescan("observer restarted"))
+        elif self.observer is None:
+            try:
+                self._start_observer()
+                self.inbox.put(watcher.Rescan("observer restarted"))
+            except Exception:  # noqa: BLE001
+                pass
+
+    # ------------------------------------------------------------------ the loop
+
+    def _loop(self) -> None:
+        while not self.stopping:
+            try:
+                self._step()
+            except Exception:  # noqa: BLE001 - the daemon outlives any one failure
+                log.exception("daemon loop error (continuing)")
+                time.sleep(0.1)
+
+    def _timeout(self) -> float:
+        now = time.monotonic()
+        deadlines = [self.next_rescan]
+        for d in (self.tracker.next_deadline(), self.debounce.next_deadline()):
+            if d is not None:
+                deadlines.append(d)
+        wait = min(deadlines) - now
+        if len(self.tracker):
+            wait = min(wait, 0.05)  # re-stat files that are still settling
+        return max(0.01, min(wait, 0.2))
+
+    def _step(self) -> None:
+        try:
+            msg = self.inbox.get(timeout=self._timeout())
+            self._handle(msg)
+            while True:
+                self._handle(self.inbox.get_nowait())
+        except queue.Empty:
+            pass
+        for key in self.tracker.pop_settled():
+            self._submit(key)
+        if self.debounce.due():
+            html.write_index(self.root, self.conn)
+            self.debounce.done()
+        if time.monotonic() >= self.next_rescan:
+            self._rescan("periodic")
+        self._supervise()
+
+    def _handle(self, msg) -> None:
+        if isinstance(msg, watcher.Touched):
+            self.tracker.touch(msg.path)
+        elif isinstance(msg, watcher.Moved):
+            self.moved_from[msg.dest] = msg.src
+            self.tracker.touch(msg.dest)
+            self.tracker.touch(msg.src)
+        elif isinstance(msg, watcher.Rescan):
+            self._rescan(msg.reason)
+        elif isinstance(msg, _Recorded):
+            self.debounce.changed()
+        elif isinstance(msg, _Done):
+            self.in_flight.discard(msg.key)
+            for r in msg.results:
+                _log_result(r)
+                if r.action not in ("ignored", "gone", "unchanged"):
+                    self.debounce.changed()
+                if r.action == "unstable":
+                    self.tracker.touch(msg.key)
+            if msg.key in self.again:
+                self.again.discard(msg.key)
+                self.tracker.touch(msg.key)
+
+    def _rescan(self, reason: str) -> None:
+        self.next_rescan = time.monotonic() + self.settings.rescan_every
+        todo = ingest.paths_needing_ingest(self.root, self.conn)
+        if todo or reason != "periodic":
+            log.info("scan (%s): %d file(s) to check", reason, len(todo))
+        for rel in todo:
+            self.tracker.touch(os.path.join(self.root_b, rel))
+
+    def _submit(self, key: bytes) -> None:
+        if key in self.in_flight:
+            self.again.add(key)
+            return
+        self.in_flight.add(key)
+        self.jobs.put(_Job(key, self.moved_from.pop(key, None)))
+
+    def _drain(self, grace: float) -> None:
+        deadline = time.monotonic() + grace
+        while self.in_flight and time.monotonic() < deadline:
+            try:
+                msg = self.inbox.get(timeout=0.05)
+            except queue.Empty:
+                continue
+            if isinstance(msg, (_Done, _Recorded)):
+                self._handle(msg)
+        if self.in_flight:
+            log.info("stopping with %d ingest(s) unfinished; the next start catches them up", len(self.in_flight))
+
+    # ------------------------------------------------------------------ worker threads
+
+    def _work(self) -> None:
+        conn = archive.open_index(self.root)
+        recorded = lambda e: self.inbox.put(_Recorded(e.path))  # noqa: E731
+        while True:
+            job = self.jobs.get()
+            results = []
+            try:
+                kw = dict(conn=conn, limits=self.settings.limits, quiet=0.0, on_recorded=recorded)
+                if job.moved_from is not None:
+                    results = ingest.ingest_move(job.moved_from, job.key, self.root, **kw)
+                else:
+                    results = [ingest.ingest_file(job.key, self.root, **kw)]
+            except Exception:  # noqa: BLE001 - logged; the periodic rescan retries it
+                log.exception("ingest of %s failed", printable(os.fsdecode(job.key)))
+                try:
+                    conn.close()
+                finally:
+                    conn = archive.open_index(self.root)
+            finally:
+                self.inbox.put(_Done(job.key, results))
+
+
+def run_daemon(archive_root: str | os.PathLike, settings: Settings = Settings()) -> int:
+    """`avatar daemon ARCHIVE`: run until SIGINT/SIGTERM."""
+    service = Service(archive_root, settings)
+    signal.signal(signal.SIGTERM, service.stop)
+    signal.signal(signal.SIGINT, service.stop)
+    return service.run()
+
+
+def run_once(archive_root: str | os.PathLike, settings: Settings = Settings()) -> list[ingest.IngestResult]:
+    """`avatar daemon ARCHIVE --once`: reconcile the index with the folder, write index.html, return."""
+    root = os.path.abspath(os.fspath(archive_root))
+    lock = archive.DaemonLock(root)
+    try:
+        conn = archive.open_index(root)
+        try:
+            results = []
+            for rel in ingest.paths_needing_ingest(root, conn):
+                r = ingest.ingest_file(rel, root, conn=conn, limits=settings.limits, quiet=settings.quiet)
+                _log_result(r)
+                results.append(r)
+            html.write_index(root, conn)
+            return results
+        finally:
+            conn.close()
+    finally:
+        lock.release()

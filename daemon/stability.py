@@ -1,0 +1,88 @@
+"""Is this file done being written? Size and mtime unchanged over a quiet period.
+
+The clock (and for the blocking form, sleep) is injectable so tests can drive time.
+Stability is only an optimisation against parsing half-written files: every later change
+re-triggers ingest, so a file caught mid-write is corrected when the writer finishes.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+Clock = Callable[[], float]
+DEFAULT_QUIET = 0.3  # seconds
+
+
+@dataclass(frozen=True)
+class Signature:
+    size: int
+    mtime_ns: int
+
+
+def signature_of(path: str | bytes) -> Signature | None:
+    """(size, mtime) of a regular file, None when it is gone or not a regular file."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    if not os.path.isfile(path):
+        return None
+    return Signature(st.st_size, st.st_mtime_ns)
+
+
+class StabilityTracker:
+    """Paths waiting to settle. `touch` on every event, `pop_settled` when polling."""
+
+    def __init__(self, quiet: float = DEFAULT_QUIET, clock: Clock = time.monotonic,
+                 stat: Callable[[str], Signature | None] = signature_of):
+        self.quiet = quiet
+        self.clock = clock
+        self.stat = stat
+        self._seen: dict[str, tuple[Signature | None, float]] = {}
+
+    def __len__(self) -> int:
+        return len(self._seen)
+
+    def __contains__(self, path: str) -> bool:
+        return path in self._seen
+
+    def touch(self, path: str) -> None:
+        """Something happened to `path`: its quiet period starts again now."""
+        self._seen[path] = (self.stat(path), self.clock())
+
+    def pop_settled(self) -> list[str]:
+        """Paths whose signature held still for `quiet` seconds (or that are gone), removed
+        from the tracker. A path whose signature changed starts its quiet period again."""
+        now = self.clock()
+        settled = []
+        for path, (sig, since) in list(self._seen.items()):
+            cur = self.stat(path)
+            if cur != sig:
+                self._seen[path] = (cur, now)
+            elif now - since >= self.quiet:
+                settled.append(path)
+                del self._seen[path]
+        return settled
+
+    def next_deadline(self) -> float | None:
+        """The clock time at which the earliest path could settle."""
+        if not self._seen:
+            return None
+        return min(since for _, since in self._seen.values()) + self.quiet
+
+
+def wait_until_stable(path: str, quiet: float = DEFAULT_QUIET, timeout: float = 60.0,
+                      clock: Clock = time.monotonic, sleep: Callable[[float], None] = time.sleep,
+                      interval: float = 0.05) -> Signature | None:
+    """Block until `path` has not changed for `quiet` seconds (or `timeout` passed).
+    Returns its signature then, None when the file is gone."""
+    tracker = StabilityTracker(quiet, clock)
+    tracker.touch(path)
+    deadline = clock() + timeout
+    while True:
+        if tracker.pop_settled() or clock() >= deadline:
+            return signature_of(path)
+        sleep(min(interval, quiet))

@@ -1,0 +1,239 @@
+"""Parse and convert one file in a worker process, with a time and a memory limit.
+
+A hostile file can neither stall nor kill the daemon: the child runs under
+RLIMIT_AS (address space beyond what the worker already maps) and RLIMIT_CPU, and the
+parent kills it when the wall-clock limit passes. Children are forked from a
+multiprocessing fork server that has the engine preloaded, so each costs a fork, not an
+interpreter start. The child writes the converted clip (engine.save_bvh, atomic), reports
+the metadata, then tries the thumbnail hook (engine.render.thumbnail, optional: any
+failure there is logged, never an ingest failure).
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+import resource
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+THUMBNAIL_SIZE = (160, 120)
+_PRELOAD = ["engine", "engine.retarget", "daemon.worker"]
+
+
+@dataclass(frozen=True)
+class Limits:
+    seconds: float = 30.0  # wall-clock limit for parsing and converting
+    memory_bytes: int = 2 << 30  # address space the child may add to the worker's own
+    thumbnail_seconds: float = 30.0
+    thumbnail_memory_bytes: int = 4 << 30
+
+
+@dataclass(frozen=True)
+class ParseResult:
+    parsed: bool  # a valid BVH
+    converted: bool  # and converted to the maximal skeleton (the converted file exists)
+    error: str | None = None  # readable, with the line for BVH errors
+    frames: int | None = None
+    joints: int | None = None
+    fps: float | None = None
+    duration: float | None = None
+    convention: str | None = None
+    warnings: tuple[str, ...] = ()
+    seconds: float = 0.0
+
+
+@dataclass(frozen=True)
+class ThumbnailResult:
+    ok: bool
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class _Job:
+    path: str
+    converted_out: str
+    thumbnail_out: str | None
+    limits: Limits = field(default_factory=Limits)
+
+
+# --------------------------------------------------------------------------- the child
+
+
+def _address_space_now() -> int:
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[0]) * resource.getpagesize()
+    except OSError:
+        return 0
+
+
+def _limit(memory_bytes: int, seconds: float) -> None:
+    """Soft limits only, so the child can raise them again for the thumbnail."""
+    _, hard = resource.getrlimit(resource.RLIMIT_AS)
+    soft = _address_space_now() + memory_bytes
+    if hard != resource.RLIM_INFINITY:
+        soft = min(soft, hard)
+    resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+    used = resource.getrusage(resource.RUSAGE_SELF)
+    cpu = int(math.ceil(used.ru_utime + used.ru_stime + seconds)) + 1
+    _, hard = resource.getrlimit(resource.RLIMIT_CPU)
+    if hard != resource.RLIM_INFINITY:
+        cpu = min(cpu, hard)
+    resource.setrlimit(resource.RLIMIT_CPU, (cpu, hard))
+
+
+def describe_error(exc: BaseException, limits: Limits) -> str:
+    import engine
+
+    if isinstance(exc, engine.BvhError):
+        return f"line {exc.line}: {exc.message}" if exc.line is not None else exc.message
+    if isinstance(exc, MemoryError):
+        return f"needs more than the {limits.memory_bytes >> 20} MiB memory limit to read"
+    return f"cannot read: {type(exc).__name__}: {exc}"
+
+
+def parse_and_convert_here(path: str, converted_out: str, limits: Limits = Limits()) -> tuple[ParseResult, object]:
+    """In this process: read `path`, convert, write `converted_out`. (result, converted motion or None)."""
+    import engine
+
+    t0 = time.perf_counter()
+    try:
+        motion = engine.load_bvh(path)
+    except (Exception, MemoryError) as exc:
+        return ParseResult(False, False, describe_error(exc, limits), seconds=time.perf_counter() - t0), None
+    meta = dict(frames=int(motion.num_frames), joints=int(motion.num_joints), fps=float(motion.fps),
+                duration=float(motion.duration), warnings=tuple(str(w) for w in motion.warnings))
+    try:
+        from engine import retarget
+    except ImportError:
+        meta["warnings"] += ("not converted: engine.retarget is not available",)
+        return ParseResult(True, False, None, seconds=time.perf_counter() - t0, **meta), None
+    try:
+        converted, report = retarget.convert(motion)
+        engine.save_bvh(converted, converted_out)
+    except (Exception, MemoryError) as exc:
+        kind = "" if isinstance(exc, getattr(engine, "ConversionError", ())) else f"{type(exc).__name__}: "
+        return ParseResult(True, False, f"a valid BVH, but not convertible to the maximal skeleton: {kind}{exc}",
+                           seconds=time.perf_counter() - t0, **meta), None
+    meta["warnings"] += tuple(str(w) for w in getattr(report, "warnings", ()) or ())
+    return ParseResult(True, True, None, convention=str(getattr(report, "convention", None) or "unknown"),
+                       seconds=time.perf_counter() - t0, **meta), converted
+
+
+def render_thumbnail_here(motion, out_path: str) -> ThumbnailResult:
+    """The renderer's hook: engine.render.thumbnail.render_thumbnail, if it exists and works."""
+    try:
+        from engine.render.thumbnail import render_thumbnail
+
+        tmp = f"{out_path}.{os.getpid()}.part.png"
+        render_thumbnail(motion, tmp, size=THUMBNAIL_SIZE)
+        os.replace(tmp, out_path)
+        return ThumbnailResult(True)
+    except BaseException as exc:  # noqa: BLE001 - a thumbnail never breaks an ingest
+        return ThumbnailResult(False, f"{type(exc).__name__}: {exc}")
+
+
+def _child(job: _Job, conn) -> None:
+    _limit(job.limits.memory_bytes, job.limits.seconds)
+    result, converted = parse_and_convert_here(job.path, job.converted_out, job.limits)
+    conn.send(result)
+    if converted is None or job.thumbnail_out is None:
+        return
+    _limit(job.limits.thumbnail_memory_bytes, job.limits.thumbnail_seconds)
+    conn.send(render_thumbnail_here(converted, job.thumbnail_out))
+
+
+# --------------------------------------------------------------------------- the parent
+
+_context = None
+
+
+def _ctx():
+    global _context
+    if _context is None:
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(_PRELOAD)
+        _context = ctx
+    return _context
+
+
+def _died(proc, limits: Limits, phase: str) -> str:
+    code = proc.exitcode
+    if code is not None and code < 0:
+        import signal
+
+        sig = -code
+        if sig == signal.SIGXCPU:
+            return f"{phase} used more than the {limits.seconds:g} s time limit"
+        name = signal.Signals(sig).name if sig in signal.Signals._value2member_map_ else str(sig)
+        return f"the worker {phase} died ({name}; out of memory?)"
+    return f"the worker {phase} exited with code {code}"
+
+
+def parse_and_convert(path: str, converted_out: str, thumbnail_out: str | None = None,
+                      limits: Limits = Limits(),
+                      on_parsed: Callable[[ParseResult], None] | None = None) -> tuple[ParseResult, ThumbnailResult | None]:
+    """In a worker process: read and convert `path`; then try the thumbnail.
+
+    `on_parsed(result)` is called exactly once, as soon as the result is known (before the
+    thumbnail).
+    Never raises for anything the file does; the time and memory limits become errors.
+    """
+    ctx = _ctx()
+    recv, send = ctx.Pipe(duplex=False)
+    job = _Job(os.fsdecode(path), converted_out, thumbnail_out, limits)
+    proc = ctx.Process(target=_child, args=(job, send), daemon=True)
+    t0 = time.perf_counter()
+    proc.start()
+    send.close()
+    try:
+        result = _receive(recv, proc, limits.seconds)
+        if not isinstance(result, ParseResult):
+            msg = (f"reading took longer than the {limits.seconds:g} s time limit" if result == "timeout"
+                   else _died(proc, limits, "reading the file"))
+            result = ParseResult(False, False, msg, seconds=time.perf_counter() - t0)
+            if on_parsed is not None:
+                on_parsed(result)
+            return result, None
+        if on_parsed is not None:
+            on_parsed(result)
+        if not result.converted or thumbnail_out is None:
+            return result, None
+        thumb = _receive(recv, proc, limits.thumbnail_seconds)
+        if not isinstance(thumb, ThumbnailResult):
+            thumb = ThumbnailResult(False, "timeout" if thumb == "timeout" else _died(proc, limits, "rendering"))
+        return result, thumb
+    finally:
+        recv.close()
+        if proc.is_alive():
+            proc.join(0.5)
+        if proc.is_alive():
+            proc.kill()
+        proc.join()
+        proc.close()
+
+
+def _receive(recv, proc, seconds: float):
+    """The child's next message; "timeout" or "died" otherwise."""
+    from multiprocessing.connection import wait
+
+    deadline = time.monotonic() + seconds
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            proc.kill()
+            return "timeout"
+        ready = wait([recv, proc.sentinel], timeout=left)
+        if recv in ready:
+            try:
+                return recv.recv()
+            except (EOFError, OSError):
+                return "died"
+        if proc.sentinel in ready:
+            if recv.poll(0):
+                continue
+            proc.join()
+            return "died"
