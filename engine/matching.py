@@ -39,11 +39,13 @@ GROUP_SIZES = {"trajectory_position": 6, "trajectory_direction": 6, "foot_positi
 
 @dataclass(frozen=True)
 class MatchingWeights:
-    trajectory_position: float = 1.0
-    trajectory_direction: float = 1.5
+    # Holden's defaults are 1, 1.5, 0.75, 1, 1; on a small database the trajectory must
+    # weigh more, or a jog keeps matching a jog when a walk is asked for (docs/steering.md)
+    trajectory_position: float = 2.0
+    trajectory_direction: float = 2.0
     foot_position: float = 0.75
-    foot_velocity: float = 1.0
-    hip_velocity: float = 1.0
+    foot_velocity: float = 0.5
+    hip_velocity: float = 0.5
 
     def of(self, group: str) -> float:
         return float(getattr(self, group))

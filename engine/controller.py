@@ -1,0 +1,475 @@
+"""The steering controller: motion matching towards a desired heading and speed, or along a path.
+
+One `SteeringController` per avatar (it has a lifecycle: state carried frame to
+frame). Each `step()` plays one database frame:
+
+1. A *simulation* point (Holden's "simulation bone") runs on critically damped
+   springs towards the goal: velocity towards speed x heading, facing towards the
+   heading; in path mode, heading towards a lookahead point on the path.
+2. Every `search_interval` frames, at once when the goal changes, and whenever the
+   clip ends, the controller builds a query (the current frame's foot/hip features
+   plus the predicted trajectory in character space) and searches the
+   MatchingDatabase. It jumps only when the best frame beats carrying on.
+3. Jumps are hidden by inertialization: the offset between the frame that would
+   have played and the new one decays on a spring (halflife `blend_halflife`).
+4. The character's world ground position and facing advance by the played frame's
+   own root motion, then are pulled a bounded amount towards the simulation point
+   (Holden's adjustment and clamping), so steering is exact even where the
+   database holds few turns.
+
+Angles are radians inside, heading = atan2(forward_x, forward_z).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import quat
+from .matching import (
+    TRAJECTORY_TIMES,
+    MatchingDatabase,
+    frame_cost,
+    matching_search,
+    rotate_ground,
+    trajectory_query,
+    wrap_angle,
+)
+from .motion import Motion
+from .paths import Path, path_heading_at, path_point_at, path_project_near
+
+LN2 = float(np.log(2.0))
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    search_interval: int = 3  # frames between searches (0.1 s at 30 fps)
+    blend_halflife: float = 0.1  # s, inertialization
+    simulation_halflife: float = 0.27  # s, the simulation point's velocity spring
+    turn_halflife: float = 0.2  # s, its facing spring
+    adjust_halflife: float = 0.2  # s, character pulled towards the simulation
+    max_adjust_turn: float = np.radians(120.0)  # rad/s of facing correction at most
+    adjust_position_ratio: float = 0.25  # position correction at most this x the character's own speed
+    max_lag: float = 0.25  # m, the character is never farther than this from the simulation point
+    adjust_position_when_steering: bool = False  # in heading mode the simulation follows the character instead
+    transition_cost: float = 0.0  # added to a jump's cost: > 0 prefers carrying on
+    ignore_surrounding: int = 10  # frames of the current clip a search skips around the current frame
+    lookahead: float = 1.0  # s of walking ahead on a path for the pursued point (at least 0.6 m)
+    speed_min: float = 0.0
+    speed_max: float = 4.0
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    """What a screen or a test reads after a step."""
+
+    frame: int
+    position: np.ndarray  # (2,) character ground x, z (m)
+    heading: float  # character facing
+    desired_heading: float
+    desired_speed: float
+    simulation_position: np.ndarray
+    simulation_heading: float
+    searched: bool
+    jumped: bool
+    path_progress: float | None
+    path_done: bool
+
+
+def halflife_to_damping(halflife: float) -> float:
+    return 4.0 * LN2 / max(halflife, 1e-5)
+
+
+def spring_velocity_step(pos, vel, acc, desired_vel, halflife: float, dt: float):
+    """Holden's spring character controller: exact update of position, velocity and
+    acceleration towards a desired velocity."""
+    y = halflife_to_damping(halflife) / 2.0
+    j0 = vel - desired_vel
+    j1 = acc + j0 * y
+    e = np.exp(-y * dt)
+    new_pos = e * (((-j1) / (y * y)) + ((-j0 - j1 * dt) / y)) + (j1 / (y * y)) + j0 / y + desired_vel * dt + pos
+    new_vel = e * (j0 + j1 * dt) + desired_vel
+    new_acc = e * (acc - j1 * y * dt)
+    return new_pos, new_vel, new_acc
+
+
+def spring_angle_step(angle: float, angvel: float, goal: float, halflife: float, dt: float) -> tuple[float, float]:
+    """Critically damped spring of an angle towards `goal` (the short way round)."""
+    y = halflife_to_damping(halflife) / 2.0
+    j0 = float(wrap_angle(angle - goal))
+    j1 = angvel + j0 * y
+    e = np.exp(-y * dt)
+    return goal + e * (j0 + j1 * dt), e * (angvel - j1 * y * dt)
+
+
+def _decay(x: np.ndarray, v: np.ndarray, halflife: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Decay an offset (and its velocity) to zero on a critically damped spring."""
+    y = halflife_to_damping(halflife) / 2.0
+    j1 = v + x * y
+    e = np.exp(-y * dt)
+    return e * (x + j1 * dt), e * (v - j1 * y * dt)
+
+
+class SteeringController:
+    """Plays a MatchingDatabase frame by frame towards a goal."""
+
+    def __init__(
+        self,
+        db: MatchingDatabase,
+        settings: ControllerSettings | None = None,
+        *,
+        start_frame: int | None = None,
+        position=(0.0, 0.0),
+        heading: float = 0.0,
+        speed: float = 1.2,
+        seed: int = 0,
+    ):
+        self.db = db
+        self.settings = settings or ControllerSettings()
+        self.dt = 1.0 / db.fps
+        rng = np.random.default_rng(seed)
+        if start_frame is None:
+            start_frame = self._start_frame_for(speed, rng)
+        self.frame = int(start_frame)
+        self.position = np.array(position, dtype=float)
+        self.heading = float(heading)
+        self.desired_heading = float(heading)
+        self.desired_speed = float(speed)
+        self.sim_position = self.position.copy()
+        fwd = np.array([np.sin(heading), np.cos(heading)])
+        self.sim_velocity = fwd * self._frame_speed(self.frame)
+        self.sim_acceleration = np.zeros(2)
+        self.sim_heading = float(heading)
+        self.sim_angular_velocity = 0.0
+        J = db.rotations.shape[1]
+        self.offset_x = np.zeros((J, 3))  # rotation offsets as rotation vectors (joint 0: hips in character space)
+        self.offset_v = np.zeros((J, 3))
+        self.height_x = 0.0
+        self.height_v = 0.0
+        self.frames_since_search = 0
+        self.force_search = True
+        self.path: Path | None = None
+        self.path_progress = 0.0
+        self.path_done = False
+        self.num_searches = 0
+        self.num_jumps = 0
+        # how much of the motion came from the clips and how much from the adjustment (for docs and screens)
+        self.turn_from_clips = 0.0
+        self.turn_from_adjustment = 0.0
+        self.distance_from_clips = 0.0
+        self.distance_from_adjustment = 0.0
+        self._last_searched = False
+        self._last_jumped = False
+        self._last_step = 0.0
+
+    # ---- goals ------------------------------------------------------------------
+    def steer(self, heading: float | None = None, speed: float | None = None) -> None:
+        """Hold a heading (radians) at a speed (m/s); leaves path mode."""
+        s = self.settings
+        if heading is not None:
+            self.desired_heading = float(wrap_angle(heading))
+        if speed is not None:
+            self.desired_speed = float(np.clip(speed, s.speed_min, s.speed_max))
+        self.path = None
+        self.force_search = True
+
+    def follow(self, path: Path, speed: float | None = None) -> None:
+        """Walk along a path (from the point nearest the character)."""
+        self.path = path
+        self.path_progress = path_project_near(path, self.position, 0.0, 2.0)[0]
+        self.path_done = False
+        if speed is not None:
+            self.desired_speed = float(np.clip(speed, self.settings.speed_min, self.settings.speed_max))
+        self.force_search = True
+
+    # ---- one frame ------------------------------------------------------------------
+    def step(self) -> tuple[np.ndarray, np.ndarray]:
+        """Advance one frame; returns (local rotations (J, 4), root position (3,) in the
+        database's file units)."""
+        db, s, dt = self.db, self.settings, self.dt
+        self._update_path_goal()
+        self._update_simulation(dt)
+        searched = jumped = False
+        nxt = self.frame + 1
+        at_end = nxt >= db.range_stop_of(self.frame)
+        self.frames_since_search += 1
+        if self.force_search or at_end or self.frames_since_search >= s.search_interval:
+            searched = True
+            self.num_searches += 1
+            self.frames_since_search = 0
+            self.force_search = False
+            query = self.query()
+            best = matching_search(db, query, current=self.frame, ignore_surrounding=s.ignore_surrounding)
+            carry_on = np.inf if at_end else frame_cost(db, nxt, query)
+            if best.cost + s.transition_cost < carry_on:
+                self._transition(src=self.frame if at_end else nxt, dst=best.frame)
+                jumped = True
+                self.num_jumps += 1
+                nxt = best.frame
+        self._advance_root(nxt, jumped)
+        self.frame = nxt
+        self._adjust_towards_simulation(dt)
+        pose = self._pose()
+        self.offset_x, self.offset_v = _decay(self.offset_x, self.offset_v, s.blend_halflife, dt)
+        self.height_x, self.height_v = _decay(np.array(self.height_x), np.array(self.height_v), s.blend_halflife, dt)
+        self.height_x, self.height_v = float(self.height_x), float(self.height_v)
+        self._last_searched, self._last_jumped = searched, jumped
+        return pose
+
+    def state(self) -> ControllerState:
+        return ControllerState(
+            frame=self.frame,
+            position=self.position.copy(),
+            heading=self.heading,
+            desired_heading=self.desired_heading,
+            desired_speed=self.desired_speed,
+            simulation_position=self.sim_position.copy(),
+            simulation_heading=self.sim_heading,
+            searched=self._last_searched,
+            jumped=self._last_jumped,
+            path_progress=self.path_progress if self.path is not None else None,
+            path_done=self.path_done,
+        )
+
+    # ---- the query ---------------------------------------------------------------
+    def predicted_trajectory(self) -> tuple[np.ndarray, np.ndarray]:
+        """World (3, 2) positions and (3,) headings the simulation point will have at TRAJECTORY_TIMES."""
+        s = self.settings
+        if self.path is not None and not self.path_done:
+            speed = self.desired_speed
+            ss = self.path_progress + speed * np.asarray(TRAJECTORY_TIMES)
+            pts = path_point_at(self.path, ss)
+            # the path's points, but starting from where the simulation point is now
+            lead = self.sim_position - path_point_at(self.path, self.path_progress)
+            fade = 1.0 - np.asarray(TRAJECTORY_TIMES)[:, None]
+            return pts + lead * fade, path_heading_at(self.path, ss)
+        pos, vel, acc = self.sim_position, self.sim_velocity, self.sim_acceleration
+        ang, angv = self.sim_heading, self.sim_angular_velocity
+        out_p, out_h = [], []
+        desired_vel = self._desired_velocity()
+        t_prev = 0.0
+        for t in TRAJECTORY_TIMES:
+            step = t - t_prev
+            pos, vel, acc = spring_velocity_step(pos, vel, acc, desired_vel, s.simulation_halflife, step)
+            ang, angv = spring_angle_step(ang, angv, self.desired_heading, s.turn_halflife, step)
+            out_p.append(pos)
+            out_h.append(ang)
+            t_prev = t
+        return np.array(out_p), np.array(out_h)
+
+    def query(self) -> np.ndarray:
+        """The normalised query for the current state."""
+        db = self.db
+        pos, hdg = self.predicted_trajectory()
+        local_pos = rotate_ground(pos - self.position, -self.heading)
+        local_hdg = wrap_angle(hdg - self.heading)
+        raw = db.denormalise(db.features[self.frame])
+        return db.normalise(trajectory_query(raw, local_pos, local_hdg))
+
+    # ---- internals ------------------------------------------------------------------
+    def _start_frame_for(self, speed: float, rng) -> int:
+        """A searchable frame walking forward near `speed`, picked with the seed."""
+        db = self.db
+        q = trajectory_query(
+            db.denormalise(db.features[db.tree_rows[0]]),
+            np.array([[0.0, speed * t] for t in TRAJECTORY_TIMES]),
+            np.zeros(3),
+        )
+        qn = db.normalise(q)
+        _, idx = db.tree.query(qn.astype(np.float32), k=min(8, len(db.tree_rows)))
+        idx = np.atleast_1d(idx)
+        return int(db.tree_rows[idx[rng.integers(len(idx))]])
+
+    def _frame_speed(self, frame: int) -> float:
+        db = self.db
+        a = frame if frame + 1 < db.range_stop_of(frame) else frame - 1
+        return float(np.linalg.norm(db.ground[a + 1] - db.ground[a]) * db.fps)
+
+    def _desired_velocity(self) -> np.ndarray:
+        h = self.desired_heading
+        return self.desired_speed * np.array([np.sin(h), np.cos(h)])
+
+    def _update_path_goal(self) -> None:
+        if self.path is None or self.path_done:
+            return
+        path, s = self.path, self.settings
+        window = max(2.0, 4.0 * self.desired_speed * self.dt * s.search_interval + 1.0)
+        # progress follows the simulation point (the character is kept near it)
+        self.path_progress = max(self.path_progress, path_project_near(path, self.sim_position, self.path_progress, window)[0])
+        if self.path_progress >= path.length - 0.05:
+            self.path_done = True
+            self.desired_speed = 0.0
+            self.force_search = True
+            return
+        ahead = max(0.6, s.lookahead * self.desired_speed)
+        target = path_point_at(path, min(self.path_progress + ahead, path.length))
+        d = target - self.sim_position
+        if np.linalg.norm(d) > 1e-6:
+            self.desired_heading = float(np.arctan2(d[0], d[1]))
+
+    def _update_simulation(self, dt: float) -> None:
+        s = self.settings
+        self.sim_position, self.sim_velocity, self.sim_acceleration = spring_velocity_step(
+            self.sim_position, self.sim_velocity, self.sim_acceleration, self._desired_velocity(), s.simulation_halflife, dt
+        )
+        self.sim_heading, self.sim_angular_velocity = spring_angle_step(
+            self.sim_heading, self.sim_angular_velocity, self.desired_heading, s.turn_halflife, dt
+        )
+        self.sim_heading = float(wrap_angle(self.sim_heading))
+
+    def _transition(self, src: int, dst: int) -> None:
+        """Inertialize from database frame `src` (what would have played) to `dst`."""
+        db = self.db
+        r_src = db.rotations[src].copy()
+        r_dst = db.rotations[dst].copy()
+        r_src[0], r_dst[0] = db.hips_relative[src], db.hips_relative[dst]
+        w_src, w_dst = db.angular_velocity[src], db.angular_velocity[dst]
+        # current offset applied to the source, re-expressed against the destination
+        cur = quat.mul(quat.exp(self.offset_x), r_src)
+        self.offset_x = quat.log(quat.mul(cur, quat.conj(r_dst)))
+        self.offset_v = self.offset_v + w_src - w_dst
+        # (joint 0's angular velocity is of local hips; close enough for the blend's velocity term)
+        self.height_x += db.hips_height[src] - db.hips_height[dst]
+        h = db.hips_height
+        v_src = (h[src] - h[src - 1]) * db.fps if src > db.range_starts[db.clip_of[src]] else 0.0
+        v_dst = (h[dst] - h[dst - 1]) * db.fps if dst > db.range_starts[db.clip_of[dst]] else 0.0
+        self.height_v += v_src - v_dst
+
+    def _advance_root(self, nxt: int, jumped: bool) -> None:
+        """Move the character by the root motion of the frame it now plays."""
+        db = self.db
+        a = nxt - 1
+        if a < db.range_starts[db.clip_of[nxt]]:
+            a, nxt = nxt, nxt + 1  # first frame of a clip: borrow the next step's motion
+            if nxt >= db.range_stop_of(a):
+                return
+        d_local = rotate_ground(db.ground[nxt] - db.ground[a], -db.heading[a])
+        self.position = self.position + rotate_ground(d_local, self.heading)
+        turn = float(db.heading[nxt] - db.heading[a])
+        self.heading = float(wrap_angle(self.heading + turn))
+        self._last_step = float(np.linalg.norm(d_local))
+        self.turn_from_clips += abs(turn)
+        self.distance_from_clips += self._last_step
+
+    def _adjust_towards_simulation(self, dt: float) -> None:
+        s = self.settings
+        if self.path is None and not s.adjust_position_when_steering:
+            # steering by heading: only the facing is corrected; the simulation point
+            # is synchronised to where the character really is
+            self.sim_position = self.position.copy()
+        k = 1.0 - np.exp(-LN2 * dt / s.adjust_halflife)
+        # facing
+        dh = float(wrap_angle(self.sim_heading - self.heading))
+        turn = np.clip(dh * k, -s.max_adjust_turn * dt, s.max_adjust_turn * dt)
+        self.heading = float(wrap_angle(self.heading + turn))
+        self.turn_from_adjustment += abs(float(turn))
+        before = self.position.copy()
+        # position: bounded by the character's own step, then clamped to max_lag
+        d = self.sim_position - self.position
+        move = d * k
+        limit = s.adjust_position_ratio * max(self._last_step, 0.2 * dt)  # a standing character drifts <= ratio x 0.2 m/s
+        n = np.linalg.norm(move)
+        if n > limit:
+            move *= limit / n
+        self.position = self.position + move
+        d = self.sim_position - self.position
+        n = np.linalg.norm(d)
+        if n > s.max_lag:
+            self.position = self.sim_position - d * (s.max_lag / n)
+        self.distance_from_adjustment += float(np.linalg.norm(self.position - before))
+        if self.path is None and not s.adjust_position_when_steering:
+            self.sim_position = self.position.copy()
+
+    def _pose(self) -> tuple[np.ndarray, np.ndarray]:
+        db = self.db
+        f = self.frame
+        rot = db.rotations[f].copy()
+        rot[0] = db.hips_relative[f]
+        rot = quat.mul(quat.exp(self.offset_x), rot)
+        rot[0] = quat.mul(quat.from_yaw(self.heading), rot[0])
+        rot = quat.normalize(rot)
+        root = np.array([self.position[0], db.hips_height[f] + self.height_x, self.position[1]]) / db.unit
+        return rot, root
+
+
+@dataclass(frozen=True)
+class SteeringRun:
+    """A recorded controller run: the motion plus per-frame state for checks and plots."""
+
+    motion: Motion
+    positions: np.ndarray  # (F, 2) character ground positions (m)
+    headings: np.ndarray  # (F,) character facing
+    desired_headings: np.ndarray  # (F,)
+    frames: np.ndarray  # (F,) database frame played
+    jumps: int
+    searches: int
+    path_progress: np.ndarray | None = field(default=None)
+
+
+def parse_steer_schedule(text: str) -> list[tuple[float, float]]:
+    """'0:0,4:90,8:-90' -> [(0.0, 0.0), (4.0, pi/2), (8.0, -pi/2)]: from T seconds hold H degrees."""
+    out = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            t, h = part.split(":")
+            out.append((float(t), float(np.radians(float(h)))))
+        except ValueError:
+            raise ValueError(f"--steer wants T:H pairs (seconds:degrees) separated by commas, got {part!r}") from None
+    if not out:
+        raise ValueError("--steer needs at least one T:H pair")
+    return sorted(out)
+
+
+def _record(ctrl: SteeringController, frames: int, on_frame=None) -> SteeringRun:
+    db = ctrl.db
+    J = db.rotations.shape[1]
+    rots = np.empty((frames, J, 4))
+    roots = np.empty((frames, 3))
+    pos = np.empty((frames, 2))
+    hdg = np.empty(frames)
+    des = np.empty(frames)
+    fr = np.empty(frames, dtype=np.int64)
+    prog = np.full(frames, np.nan)
+    for i in range(frames):
+        if on_frame is not None:
+            on_frame(i, ctrl)
+        rots[i], roots[i] = ctrl.step()
+        pos[i], hdg[i], des[i], fr[i] = ctrl.position, ctrl.heading, ctrl.desired_heading, ctrl.frame
+        if ctrl.path is not None:
+            prog[i] = ctrl.path_progress
+    motion = db.template.replace(rotations=quat.unroll(rots, axis=0), root=roots, frame_time=1.0 / db.fps, warnings=())
+    return SteeringRun(motion, pos, hdg, des, fr, ctrl.num_jumps, ctrl.num_searches, prog if ctrl.path is not None else None)
+
+
+def steer_run(db: MatchingDatabase, schedule: list[tuple[float, float]], frames: int, *, speed: float = 1.2, seed: int = 0, settings: ControllerSettings | None = None) -> SteeringRun:
+    """Play `frames` frames holding each (time s, heading rad) of `schedule` from its time on."""
+    first = schedule[0][1] if schedule and schedule[0][0] <= 0.0 else 0.0
+    ctrl = SteeringController(db, settings, heading=first, speed=speed, seed=seed)
+    times = [t for t, _ in schedule]
+
+    def on_frame(i, c):
+        t = i / db.fps
+        k = int(np.searchsorted(times, t + 1e-9, side="right")) - 1
+        if k >= 0 and abs(wrap_angle(schedule[k][1] - c.desired_heading)) > 1e-9:
+            c.steer(heading=schedule[k][1])
+
+    return _record(ctrl, frames, on_frame)
+
+
+def follow_run(db: MatchingDatabase, path: Path, frames: int, *, speed: float = 1.2, seed: int = 0, settings: ControllerSettings | None = None) -> SteeringRun:
+    """Play `frames` frames walking `path` from its first point, facing along it."""
+    start = path.points[0]
+    heading = float(path_heading_at(path, 0.0))
+    ctrl = SteeringController(db, settings, position=start, heading=heading, speed=speed, seed=seed)
+    ctrl.follow(path)
+    return _record(ctrl, frames)
+
+
+__all__ = [
+    "ControllerSettings", "ControllerState", "SteeringController", "SteeringRun", "parse_steer_schedule",
+    "steer_run", "follow_run", "spring_velocity_step", "spring_angle_step", "halflife_to_damping",
+]
