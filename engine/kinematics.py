@@ -37,28 +37,79 @@ def forward_kinematics(
     parents: np.ndarray,
     translations: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """World rotations (F, J, 4) and positions (F, J, 3).
+    """World rotations (F, J, 4) and positions (F, J, 3), both C-contiguous.
 
     rotations: local (F, J, 4); root: world position of joint 0 (F, 3);
     offsets: (J, 3) local translation of each joint from its parent;
     translations: optional (F, J, 3) per-frame local translations that
     replace `offsets` (column 0 is ignored: the root is `root`).
     Parents must precede children (BVH file order guarantees it).
+
+    The work runs component-major, on (4, J, F) and (3, J, F) arrays, so every
+    product is one contiguous numpy call over all frames: the quaternion
+    product g_j = g_p * r_j and the rotated offset p_j = p_p + g_p v g_p^-1
+    written out component by component.
     """
     rotations = np.asarray(rotations, dtype=float)
     F, J = rotations.shape[:2]
-    grot = np.empty((F, J, 4))
-    gpos = np.empty((F, J, 3))
+    parents = np.asarray(parents)
+    offsets = np.asarray(offsets, dtype=float).reshape(J, 3)
+    R = np.ascontiguousarray(rotations.transpose(2, 1, 0))  # (4, J, F)
+    G = np.empty((4, J, F))
+    P = np.empty((3, J, F))
+    root = np.broadcast_to(np.asarray(root, dtype=float), (F, 3))
+    tr = None if translations is None else np.ascontiguousarray(np.asarray(translations, dtype=float).transpose(2, 1, 0))
+    t = np.empty(F)  # scratch for each product
     for j in range(J):
         p = int(parents[j])
         if p < 0:
-            grot[:, j] = rotations[:, j]
-            gpos[:, j] = root
+            G[:, j] = R[:, j]
+            P[:, j] = root.T
             continue
-        off = offsets[j] if translations is None else translations[:, j]
-        grot[:, j] = quat.mul(grot[:, p], rotations[:, j])
-        gpos[:, j] = gpos[:, p] + rotate_fast(grot[:, p], np.broadcast_to(off, (F, 3)))
-    return grot, gpos
+        aw, ax, ay, az = G[0, p], G[1, p], G[2, p], G[3, p]
+        bw, bx, by, bz = R[0, j], R[1, j], R[2, j], R[3, j]
+        gw, gx, gy, gz = G[0, j], G[1, j], G[2, j], G[3, j]
+        np.multiply(aw, bw, out=gw)
+        gw -= np.multiply(ax, bx, out=t)
+        gw -= np.multiply(ay, by, out=t)
+        gw -= np.multiply(az, bz, out=t)
+        np.multiply(aw, bx, out=gx)
+        gx += np.multiply(ax, bw, out=t)
+        gx += np.multiply(ay, bz, out=t)
+        gx -= np.multiply(az, by, out=t)
+        np.multiply(aw, by, out=gy)
+        gy -= np.multiply(ax, bz, out=t)
+        gy += np.multiply(ay, bw, out=t)
+        gy += np.multiply(az, bx, out=t)
+        np.multiply(aw, bz, out=gz)
+        gz += np.multiply(ax, by, out=t)
+        gz -= np.multiply(ay, bx, out=t)
+        gz += np.multiply(az, bw, out=t)
+        # rotate v by the parent's world rotation: v + w t + u x t, t = 2 u x v
+        if tr is None:
+            vx, vy, vz = (float(c) for c in offsets[j])
+        else:
+            vx, vy, vz = tr[0, j], tr[1, j], tr[2, j]
+        tx = ay * vz - az * vy
+        tx *= 2.0
+        ty = az * vx - ax * vz
+        ty *= 2.0
+        tz = ax * vy - ay * vx
+        tz *= 2.0
+        px, py, pz = P[0, j], P[1, j], P[2, j]
+        np.add(P[0, p], vx, out=px)
+        px += np.multiply(aw, tx, out=t)
+        px += np.multiply(ay, tz, out=t)
+        px -= np.multiply(az, ty, out=t)
+        np.add(P[1, p], vy, out=py)
+        py += np.multiply(aw, ty, out=t)
+        py += np.multiply(az, tx, out=t)
+        py -= np.multiply(ax, tz, out=t)
+        np.add(P[2, p], vz, out=pz)
+        pz += np.multiply(aw, tz, out=t)
+        pz += np.multiply(ax, ty, out=t)
+        pz -= np.multiply(ay, tx, out=t)
+    return np.ascontiguousarray(G.transpose(2, 1, 0)), np.ascontiguousarray(P.transpose(2, 1, 0))
 
 
 def end_site_positions(

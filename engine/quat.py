@@ -98,15 +98,46 @@ def from_euler(angles: np.ndarray, order: str) -> np.ndarray:
     R = R_Z(a0) @ R_X(a1) @ R_Y(a2).
     """
     order = _check_order(order)
-    half = 0.5 * np.asarray(angles, dtype=float)
+    return from_half_euler(0.5 * np.asarray(angles, dtype=float), order)
+
+
+def from_half_euler(half: np.ndarray, order: str, out: np.ndarray | None = None) -> np.ndarray:
+    """``from_euler`` given half angles (radians), optionally writing into ``out`` (..., 4).
+
+    The closed form of q_i(a) * q_j(b) * q_k(c) for axes i, j, k of `order`, with
+    e = +1 for cyclic orders (XYZ, YZX, ZXY) and -1 otherwise (e_i x e_j = e * e_k):
+        w   = ca cb cc - e sa sb sc        v_i = sa cb cc + e ca sb sc
+        v_j = ca sb cc - e sa cb sc        v_k = ca cb sc + e sa sb cc
+    Bit-for-bit what the three Hamilton products give, at a third of the cost.
+    """
+    order = _check_order(order)
+    i, j, k = (AXIS_INDEX[a] for a in order)
+    half = np.asarray(half, dtype=float)
     c = np.cos(half)
     s = np.sin(half)
-    out = None
-    for n, axis in enumerate(order):
-        qa = np.zeros(half.shape[:-1] + (4,))
-        qa[..., 0] = c[..., n]
-        qa[..., 1 + AXIS_INDEX[axis]] = s[..., n]
-        out = qa if out is None else mul(out, qa)
+    ca, cb, cc = c[..., 0], c[..., 1], c[..., 2]
+    sa, sb, sc = s[..., 0], s[..., 1], s[..., 2]
+    if out is None:
+        out = np.empty(half.shape[:-1] + (4,))
+    cacb = ca * cb
+    sasb = sa * sb
+    sacb = sa * cb
+    casb = ca * sb
+    if (j - i) % 3 != 1:  # e = -1: flip the sign of every e-term
+        np.negative(sasb, out=sasb)
+        np.multiply(sacb, cc, out=out[..., 1 + i])
+        out[..., 1 + i] -= casb * sc
+        np.multiply(casb, cc, out=out[..., 1 + j])
+        out[..., 1 + j] += sacb * sc
+    else:
+        np.multiply(sacb, cc, out=out[..., 1 + i])
+        out[..., 1 + i] += casb * sc
+        np.multiply(casb, cc, out=out[..., 1 + j])
+        out[..., 1 + j] -= sacb * sc
+    np.multiply(cacb, cc, out=out[..., 0])
+    out[..., 0] -= sasb * sc
+    np.multiply(cacb, sc, out=out[..., 1 + k])
+    out[..., 1 + k] += sasb * cc
     return out
 
 
