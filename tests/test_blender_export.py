@@ -25,13 +25,8 @@ BLENDER = os.environ.get("AVATAR_BLENDER") or shutil.which("blender") or ("/usr/
 SCRIPTS = ROOT / "blender" / "scripts"
 TOLERANCE = 1e-4  # of the skeleton's size
 
-needs_blender = [
-    pytest.mark.blender,
-    pytest.mark.skipif(
-        BLENDER is None,
-        reason="needs Blender 3.4 on PATH: apt-get install blender (scripts/setup.sh test installs it when run as root)",
-    ),
-]
+NO_BLENDER = "needs Blender 3.4 on PATH: apt-get install blender (scripts/setup.sh test installs it when run as root)"
+needs_blender = [pytest.mark.blender, pytest.mark.skipif(BLENDER is None, reason=NO_BLENDER)]
 pytestmark = needs_blender
 
 CORPUS = [
@@ -46,10 +41,10 @@ CORPUS = [
 ]
 
 
-def run_blender(script: Path, *args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+def run_blender(script: Path, *args: str, env: dict | None = None, timeout: float = 240) -> subprocess.CompletedProcess:
     """Run a script in a headless, factory-settings Blender; fail the test with its output."""
     cmd = [BLENDER, "-b", "--factory-startup", "--python-exit-code", "1", "--python", str(script), "--", *args]
-    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
+    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", **(env or {}))
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
     if proc.returncode != 0:
         pytest.fail(f"blender exited {proc.returncode}\n--- stdout\n{proc.stdout[-4000:]}\n--- stderr\n{proc.stderr[-4000:]}")

@@ -3,7 +3,7 @@
     blender -b --factory-startup --python-exit-code 1 --python addon_synth.py -- CONFIG.json OUT.json
 
 CONFIG: {"zip": path, "avatar_command": path or "", "runs": [{"filepath": DB, "frames": N,
-"seed": S, "bvh_path": path, ...operator properties}, ...]}. Each run starts from an empty
+"seed": S, "bvh_path": path, ...operator properties, optionally "_avatar_command"}, ...]}. Each run starts from an empty
 scene and records: "error" (the operator's report, when it fails) or the armatures in the
 scene, their action's keyed frames and range, the scene's frame range and fps, and every
 bone's head (matrix_world @ pose_bone.head) at every frame.
@@ -46,6 +46,19 @@ def install(zip_path: str, avatar_command: str) -> dict:
 
 
 def run_one(props: dict) -> dict:
+    """One operator run; the key "_avatar_command" sets the add-on's preference for it alone."""
+    prefs = bpy.context.preferences.addons[MODULE].preferences
+    saved = prefs.avatar_command
+    props = dict(props)
+    if "_avatar_command" in props:
+        prefs.avatar_command = props.pop("_avatar_command")
+    try:
+        return _run_one(props)
+    finally:
+        prefs.avatar_command = saved
+
+
+def _run_one(props: dict) -> dict:
     scene_clear()
     scene = bpy.context.scene
     scene.render.fps, scene.render.fps_base = 25, 1.0  # not what any motion uses

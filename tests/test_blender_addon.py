@@ -1,0 +1,177 @@
+"""The Blender add-on: built by `avatar blender-addon`, installed from its zip in a real,
+headless Blender, its File > Import operator run on a database built from the sample archive.
+
+One Blender process does the install and every operator run (blender/scripts/addon_synth.py).
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib.util
+import json
+import os
+import shutil
+import stat
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import engine
+from conftest import ROOT, SAMPLE_ARCHIVE
+from test_blender_export import BLENDER, NO_BLENDER, SCRIPTS, compare_with_blender, run_blender
+
+AVATAR = Path(sys.executable).parent / "avatar"
+SAMPLE_CLIPS = ["walk/walk_02_01.bvh", "run/run_09_01.bvh"]
+FRAMES = 240
+
+
+def blender_test(f):
+    return pytest.mark.blender(pytest.mark.skipif(BLENDER is None, reason=NO_BLENDER)(f))
+
+
+def avatar(*args: str, cwd: Path | None = None, check: bool = True) -> subprocess.CompletedProcess:
+    proc = subprocess.run([str(AVATAR), *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+    if check and proc.returncode != 0:
+        pytest.fail(f"avatar {' '.join(args)} exited {proc.returncode}\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}")
+    return proc
+
+
+def load_synth_module():
+    """blender/avatar_addon/synth.py has no bpy: load it on its own, outside Blender."""
+    spec = importlib.util.spec_from_file_location("avatar_addon_synth", ROOT / "blender" / "avatar_addon" / "synth.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up
+    spec.loader.exec_module(mod)
+    return mod
+
+
+# ----------------------------------------------------------------------------- without Blender
+
+
+def test_blender_addon_command_builds_an_installable_zip(tmp_path):
+    out = tmp_path / "avatar_addon.zip"
+    proc = avatar("blender-addon", "-o", str(out))
+    assert "Install" in proc.stdout
+    with zipfile.ZipFile(out) as zf:
+        names = zf.namelist()
+        assert "avatar_addon/__init__.py" in names and "avatar_addon/synth.py" in names and "avatar_addon/importer.py" in names
+        assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
+        info = json.loads(zf.read("avatar_addon/build_info.json"))
+        tree = ast.parse(zf.read("avatar_addon/__init__.py"))
+    assert info["avatar_command"] == str(AVATAR)
+    bl_info = next(ast.literal_eval(n.value) for n in tree.body if isinstance(n, ast.Assign) and n.targets[0].id == "bl_info")
+    assert bl_info["blender"] <= (3, 4, 0) and bl_info["category"] == "Import-Export"
+    # the same source makes the same zip
+    again = tmp_path / "again.zip"
+    avatar("blender-addon", "-o", str(again))
+    assert again.read_bytes() == out.read_bytes()
+
+
+def test_avatar_command_lookup(tmp_path, monkeypatch):
+    synth = load_synth_module()
+    exe = tmp_path / "bin" / "avatar"
+    exe.parent.mkdir()
+    exe.write_text("#!/bin/sh\nexit 0\n")
+    exe.chmod(exe.stat().st_mode | stat.S_IXUSR)
+    assert synth.find_avatar_command(str(exe)) == [str(exe)]
+    assert synth.find_avatar_command(f"{sys.executable} -m avatar") == [shutil.which(sys.executable), "-m", "avatar"]
+    monkeypatch.setenv("PATH", str(exe.parent))
+    assert synth.find_avatar_command("") == [str(exe)]
+    monkeypatch.setenv("PATH", str(tmp_path / "nowhere"))
+    assert synth.find_avatar_command("", fallback=str(exe)) == [str(exe)]
+    with pytest.raises(synth.SynthError, match="preferences"):
+        synth.find_avatar_command("")
+    with pytest.raises(synth.SynthError, match="not found"):
+        synth.find_avatar_command(str(tmp_path / "no-such-avatar"))
+    opts = synth.SynthOptions(database="db.avdb", frames=12, seed=3, output="o.bvh", extra="--fps 30")
+    assert synth.synth_command(["avatar"], opts) == ["avatar", "synth", "db.avdb", "--frames", "12", "--seed", "3", "-o", "o.bvh", "--fps", "30"]
+    with pytest.raises(synth.SynthError, match="at least 1"):
+        synth.synth_command(["avatar"], synth.SynthOptions("db.avdb", 0, 0, "o.bvh"))
+
+
+# ----------------------------------------------------------------------------- with Blender
+
+
+def _has_command(name: str) -> bool:
+    proc = avatar(name, "--help", check=False)
+    return proc.returncode == 0
+
+
+@pytest.fixture(scope="module")
+def addon_report(tmp_path_factory):
+    """Build a database from two sample clips, the zip; install it in Blender and run the operator."""
+    if not (_has_command("db") and _has_command("synth")):
+        pytest.skip("needs `avatar db` and `avatar synth` (the motion-graph issue)")
+    work = tmp_path_factory.mktemp("blender_addon")
+    db = work / "sample.avdb"
+    clips = [SAMPLE_ARCHIVE / c for c in SAMPLE_CLIPS]
+    avatar("db", "create", str(db), "--base", str(clips[0]))
+    avatar("db", "add", str(db), *map(str, clips[1:]))
+    zip_path = work / "avatar_addon.zip"
+    avatar("blender-addon", "-o", str(zip_path), "--avatar-command", "")  # the preference must do it
+    bad = work / "not_a_database.avdb"
+    bad.write_text("this is not a motion database\n")
+    runs = {
+        "synth": {"filepath": str(db), "frames": FRAMES, "seed": 7, "bvh_path": str(work / "synth_seed7.bvh")},
+        "missing": {"filepath": str(work / "missing.avdb"), "frames": 10, "seed": 1},
+        "garbage": {"filepath": str(bad), "frames": 10, "seed": 1},
+        "no_command": {"filepath": str(db), "frames": 10, "seed": 1, "_avatar_command": str(work / "no-such-avatar")},
+    }
+    config = {"zip": str(zip_path), "avatar_command": str(AVATAR), "runs": list(runs.values())}
+    (work / "config.json").write_text(json.dumps(config))
+    env_user = work / "blender_user"  # addon_install writes here, not in ~/.config
+    out = work / "report.json"
+    run_blender(
+        SCRIPTS / "addon_synth.py",
+        str(work / "config.json"),
+        str(out),
+        env={"BLENDER_USER_SCRIPTS": str(env_user / "scripts"), "BLENDER_USER_CONFIG": str(env_user / "config")},
+    )
+    report = json.loads(out.read_text())
+    report["runs"] = dict(zip(runs, report["runs"]))
+    report["work"] = work
+    report["db"] = db
+    return report
+
+
+@blender_test
+def test_addon_installs_from_the_zip_and_enables(addon_report):
+    inst = addon_report["install"]
+    assert inst["enabled"] and inst["operator"]
+    assert inst["menu_entries"] == 1  # File > Import > avatar synthesized motion
+    assert Path(inst["file"]).is_relative_to(addon_report["work"] / "blender_user" / "scripts" / "addons")
+
+
+@blender_test
+def test_operator_imports_the_synthesized_motion_as_an_armature(addon_report):
+    run = addon_report["runs"]["synth"]
+    assert "error" not in run, run["error"]
+    assert run["result"] == ["FINISHED"]
+    [arm] = run["armatures"]
+    assert arm["name"] == "sample seed 7" and arm["action"]
+    assert arm["keyed_frames"] == [float(f) for f in range(1, FRAMES + 1)]
+    assert arm["action_range"] == [1.0, float(FRAMES)]
+    assert (run["frame_start"], run["frame_end"]) == (1, FRAMES)
+    bvh = addon_report["work"] / "synth_seed7.bvh"  # the run's bvh_path: the add-on kept it there
+    motion = engine.load_bvh(bvh)
+    assert motion.num_frames == FRAMES
+    assert run["fps"] / run["fps_base"] == pytest.approx(1.0 / motion.frame_time, rel=1e-6)
+    # faithful export of a synthesized motion: Blender's bone heads are our FK
+    dump = {"frames": len(arm["keyed_frames"]), "frame_start": run["frame_start"], "frame_end": run["frame_end"]}
+    dump.update(names=arm["names"], heads=arm["heads"], fps=run["fps"], fps_base=run["fps_base"])
+    compare_with_blender(motion, dump)
+
+
+@blender_test
+@pytest.mark.parametrize(
+    "case, words",
+    [("missing", "no motion database"), ("garbage", "`avatar synth` failed"), ("no_command", "preferences")],
+)
+def test_operator_reports_failures_in_the_interface(addon_report, case, words):
+    run = addon_report["runs"][case]
+    assert words in run["error"] and "Traceback" not in run["error"]
+    assert run["armatures"] == []
