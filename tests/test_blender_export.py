@@ -19,6 +19,7 @@ from scipy.spatial.transform import Rotation
 
 import engine
 from engine import quat
+from engine.bvh import writable_names
 from conftest import ROOT, corpus_file
 
 BLENDER = os.environ.get("AVATAR_BLENDER") or shutil.which("blender") or ("/usr/bin/blender" if Path("/usr/bin/blender").exists() else None)
@@ -68,11 +69,11 @@ def compare_with_blender(motion: engine.Motion, dump: dict) -> dict:
     assert dump["frames"] == F
     assert (dump["frame_start"], dump["frame_end"]) == (1, F)
     # the writer emits joints depth first, so match bones by name, not by position
-    wanted = [blender_bone_name(n) for n in motion.names]
+    wanted = [blender_bone_name(n) for n in writable_names(motion.names)]
     assert sorted(dump["names"]) == sorted(wanted) and len(set(wanted)) == len(wanted)
     order = [dump["names"].index(n) for n in wanted]
     fps = dump["fps"] / dump["fps_base"]
-    assert fps == pytest.approx(1.0 / motion.frame_time, rel=1e-6)  # fps_base is a float32
+    assert fps == pytest.approx(1.0 / motion.frame_time, rel=2e-7)  # fps_base is a float32
     heads = np.array(dump["heads"], dtype=float)[:, order]
     ours = to_blender_axes(motion.positions())
     assert heads.shape == ours.shape
