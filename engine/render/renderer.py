@@ -1,0 +1,266 @@
+"""One long-lived offscreen renderer, and a thread that owns it.
+
+EGL allows one renderer per process, used from one thread. So:
+
+* `Renderer` is that renderer. It checks it is used from the thread that made it.
+  Use it directly in single-threaded programs (benchmarks).
+* `RenderThread` owns a Renderer on its own thread. `submit(job)` never blocks and
+  keeps a queue of ONE pending job: a newer job replaces a stale one (counted as
+  dropped). `render(job)` waits for a picture (thumbnails, GIFs, tests).
+* `render_service()` is the process's one RenderThread, made on first use. Every
+  part of avatar that draws goes through it, so no process ever makes two.
+
+Per frame only instance matrices change: they are written into the existing GL
+buffers with glBufferSubData (no mesh re-upload).
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from . import configure_opengl, ensure_platform
+from .camera import Camera, camera_for_frame, camera_pose
+from .spec import Skeleton, Style
+
+
+class RenderError(RuntimeError):
+    """OpenGL could not start, or the renderer was used wrongly (e.g. from another thread)."""
+
+
+@dataclass(frozen=True, eq=False)
+class RenderJob:
+    """One picture to make. points (N, 3) metres in the skeleton's point order.
+
+    `camera` is used as given for a fixed camera; a tracking camera is re-centred on
+    `points` (the first skeleton.num_joints of them). `floor` is the ground height in
+    metres. `antialias` uses 4x MSAA (about +2 ms at 160x120, +4 ms at 320x240 here):
+    on for files (PNG, GIF, thumbnails), off for live terminal frames.
+    `tag` comes back with the image (e.g. the frame index).
+    """
+
+    skeleton: Skeleton
+    points: np.ndarray
+    camera: Camera = field(default_factory=Camera)
+    size: tuple[int, int] = (320, 240)
+    style: Style = field(default_factory=Style)
+    floor: float = 0.0
+    antialias: bool = False
+    tag: Any = None
+
+
+_MSAA_SAMPLES = [0]
+
+
+def _install_msaa_switch(pyrender_renderer_module) -> None:
+    """pyrender always makes a 4x multisample framebuffer; on llvmpipe that costs ~2-4 ms
+    a frame. Route its one call through a switch so each job chooses (0 or 4 samples)."""
+    mod = pyrender_renderer_module
+    if getattr(mod, "_avatar_msaa_switch", False):
+        return
+    original = mod.glRenderbufferStorageMultisample
+    mod.glRenderbufferStorageMultisample = lambda target, samples, fmt, w, h: original(target, _MSAA_SAMPLES[0], fmt, w, h)
+    mod._avatar_msaa_switch = True
+
+
+class Renderer:
+    """pyrender's OffscreenRenderer plus a cache of scenes (one per skeleton and style)."""
+
+    MAX_SCENES = 8
+
+    def __init__(self, size: tuple[int, int] = (320, 240), platform: str | None = None):
+        ensure_platform(platform)
+        configure_opengl()
+        self._thread = threading.get_ident()
+        try:
+            import pyrender
+            import pyrender.renderer
+
+            _install_msaa_switch(pyrender.renderer)
+            self._pyrender = pyrender
+            self._offscreen = pyrender.OffscreenRenderer(int(size[0]), int(size[1]))
+        except Exception as exc:  # EGL/OSMesa missing or no device: say so plainly
+            raise RenderError(f"cannot start offscreen OpenGL ({ensure_platform()}): {type(exc).__name__}: {exc}") from exc
+        self._scenes: collections.OrderedDict = collections.OrderedDict()
+        self.frames_rendered = 0
+
+    def _check_thread(self) -> None:
+        if threading.get_ident() != self._thread:
+            raise RenderError("the Renderer is used from a thread other than the one that made it; use RenderThread")
+
+    def _scene(self, skeleton: Skeleton, style: Style):
+        from .scene import AvatarScene
+
+        key = (skeleton, style)
+        scene = self._scenes.get(key)
+        if scene is None:
+            scene = AvatarScene(skeleton, style)
+            self._scenes[key] = scene
+            while len(self._scenes) > self.MAX_SCENES:
+                self._scenes.popitem(last=False)
+        self._scenes.move_to_end(key)
+        return scene
+
+    def render(self, job: RenderJob) -> np.ndarray:
+        """The picture for `job`: (height, width, 3) uint8, row 0 at the top."""
+        self._check_thread()
+        from OpenGL import GL
+
+        w, h = int(job.size[0]), int(job.size[1])
+        if w < 1 or h < 1:
+            raise ValueError(f"image size must be positive, got {job.size}")
+        points = np.asarray(job.points, float).reshape(-1, 3)
+        scene = self._scene(job.skeleton, job.style)
+        if scene.floor != job.floor:
+            scene.set_floor(job.floor)
+        cam = camera_for_frame(job.camera, points[: job.skeleton.num_joints])
+        scene.set_camera(camera_pose(cam), cam.fov_y, cam.znear, cam.zfar, w / h)
+        off = self._offscreen
+        off.viewport_width, off.viewport_height = w, h
+        off._platform.make_current()
+        samples = 4 if job.antialias else 0
+        if samples != _MSAA_SAMPLES[0]:
+            _MSAA_SAMPLES[0] = samples
+            if off._renderer is not None:
+                off._renderer._delete_main_framebuffer()  # remade with the new sample count
+        # camera first: it places the key light the instances turn towards
+        for prim, mats in scene.instance_poses(points):
+            prim.poses = mats
+            if prim._in_context():
+                data = np.ascontiguousarray(np.transpose(prim.poses, (0, 2, 1)), dtype=np.float32)
+                GL.glBindBuffer(GL.GL_ARRAY_BUFFER, prim._buffers[1])
+                GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, data.nbytes, data)
+        GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
+        color, _ = off.render(scene.scene, self._pyrender.RenderFlags.FLAT)
+        self.frames_rendered += 1
+        return color
+
+    def close(self) -> None:
+        if self._offscreen is not None:
+            self._check_thread()
+            self._offscreen.delete()
+            self._offscreen = None
+            self._scenes.clear()
+
+
+class RenderThread:
+    """A thread that owns the process's Renderer.
+
+    submit(job, on_frame=None)  never blocks; one pending job at most, a newer one
+                 replaces it (stats['dropped'] counts those). Each finished submitted
+                 job calls on_frame(image, job) (or the thread's on_frame) ON THE RENDER
+                 THREAD, and is kept as `latest()`.
+    render(job)  blocks until that job's picture is ready and returns it; such
+                 requests are never dropped and go before a pending submit.
+    """
+
+    def __init__(self, on_frame: Callable[[np.ndarray, RenderJob], None] | None = None, platform: str | None = None, size=(320, 240)):
+        self.on_frame = on_frame
+        self._cond = threading.Condition()
+        self._pending: tuple[RenderJob, Callable | None] | None = None
+        self._sync: collections.deque[tuple[RenderJob, Future]] = collections.deque()
+        self._latest: tuple[np.ndarray, RenderJob] | None = None
+        self._closed = False
+        self.stats = {"submitted": 0, "rendered": 0, "dropped": 0}
+        ready: Future = Future()
+        self._thread = threading.Thread(target=self._run, args=(ready, platform, size), name="avatar-render", daemon=True)
+        self._thread.start()
+        ready.result()  # raises RenderError if OpenGL cannot start
+
+    def _run(self, ready: Future, platform, size) -> None:
+        try:
+            renderer = Renderer(size, platform)
+        except BaseException as exc:
+            ready.set_exception(exc)
+            return
+        ready.set_result(True)
+        try:
+            while True:
+                with self._cond:
+                    while not self._closed and not self._sync and self._pending is None:
+                        self._cond.wait()
+                    if self._closed:
+                        break
+                    if self._sync:
+                        job, fut = self._sync.popleft()
+                    else:
+                        (job, callback), fut = self._pending, None
+                        self._pending = None
+                if fut is not None:
+                    if not fut.set_running_or_notify_cancel():
+                        continue
+                    try:
+                        fut.set_result(renderer.render(job))
+                    except BaseException as exc:
+                        fut.set_exception(exc)
+                    continue
+                image = renderer.render(job)
+                with self._cond:
+                    self._latest = (image, job)
+                    self.stats["rendered"] += 1
+                callback = callback or self.on_frame
+                if callback is not None:
+                    try:
+                        callback(image, job)
+                    except Exception:  # a failing consumer must not kill the render thread
+                        import traceback
+
+                        traceback.print_exc()
+        finally:
+            renderer.close()
+            with self._cond:
+                for _, fut in self._sync:
+                    fut.set_exception(RenderError("render thread closed"))
+                self._sync.clear()
+
+    def submit(self, job: RenderJob, on_frame: Callable[[np.ndarray, RenderJob], None] | None = None) -> None:
+        """Queue `job`, replacing any pending one; `on_frame` (else the thread's) gets the picture."""
+        with self._cond:
+            if self._closed:
+                raise RenderError("render thread closed")
+            if self._pending is not None:
+                self.stats["dropped"] += 1
+            self._pending = (job, on_frame)
+            self.stats["submitted"] += 1
+            self._cond.notify()
+
+    def render(self, job: RenderJob, timeout: float | None = 60.0) -> np.ndarray:
+        fut: Future = Future()
+        with self._cond:
+            if self._closed:
+                raise RenderError("render thread closed")
+            self._sync.append((job, fut))
+            self._cond.notify()
+        return fut.result(timeout)
+
+    def latest(self) -> tuple[np.ndarray, RenderJob] | None:
+        with self._cond:
+            return self._latest
+
+    def close(self, timeout: float = 5.0) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify()
+        self._thread.join(timeout)
+
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
+
+_service: RenderThread | None = None
+_service_lock = threading.Lock()
+
+
+def render_service() -> RenderThread:
+    """The process's RenderThread (made on first call; later calls return the same one)."""
+    global _service
+    with _service_lock:
+        if _service is None or not _service.alive:
+            _service = RenderThread()
+        return _service

@@ -1,0 +1,212 @@
+"""The avatar's scene: instanced capsule bones, joint spheres, a ground grid and a shadow.
+
+Geometry is built once per skeleton; each frame only the instance matrices change
+(`bone_matrices`, `joint_matrices`, `shadow_projection` are pure numpy). A bone is an
+open 8-sided cylinder from parent to child and every joint a low-poly sphere of the
+same radius, so bone + joints read as capsules. All bones are ONE instanced mesh
+(one draw call); the joints another; the ground shadow (bones and joints flattened
+onto the floor along the light) two more, and the grid one.
+
+Everything is drawn with pyrender's FLAT shader (a colour per vertex, no lighting
+maths: the PBR shader costs ~3x the frame on llvmpipe). The avatar still looks lit:
+shading for one key light is baked into the vertex colours, and every instance is
+turned so its baked bright side faces that light (cylinders roll about their axis,
+spheres turn), which, for these symmetric shapes, is the same picture as lighting.
+The key light sits above-left of the camera, so the avatar reads from any orbit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import configure_opengl, ensure_platform
+from .spec import Skeleton, Style
+
+ensure_platform()
+configure_opengl()
+
+import pyrender  # noqa: E402
+import trimesh  # noqa: E402
+
+
+AMBIENT, DIFFUSE = 0.42, 0.62
+
+
+def _shade(base_rgb, lambert: np.ndarray) -> np.ndarray:
+    """(V,) cosines -> (V, 4) sRGB vertex colours for `base_rgb`, lit by one key light."""
+    lin = (np.asarray(base_rgb, float) / 255.0) ** 2.2
+    k = AMBIENT + DIFFUSE * np.clip(lambert, 0.0, 1.0)
+    rgb = np.clip(lin[None] * k[:, None], 0.0, 1.0) ** (1 / 2.2)
+    return np.c_[rgb, np.ones(len(rgb))]
+
+
+def _cylinder(base_rgb, sides: int = 10) -> trimesh.Trimesh:
+    """Open cylinder of radius 1 from z=0 to z=1; shading baked for a light along local +x."""
+    a = np.linspace(0, 2 * np.pi, sides, endpoint=False)
+    ring = np.stack([np.cos(a), np.sin(a)], axis=1)
+    v = np.concatenate([np.c_[ring, np.zeros(sides)], np.c_[ring, np.ones(sides)]])
+    i = np.arange(sides)
+    j = (i + 1) % sides
+    faces = np.concatenate([np.stack([i, j, j + sides], 1), np.stack([i, j + sides, i + sides], 1)])
+    colours = _shade(base_rgb, np.concatenate([ring[:, 0], ring[:, 0]]))
+    return trimesh.Trimesh(vertices=v, faces=faces, vertex_colors=colours, process=False)
+
+
+def _sphere(base_rgb) -> trimesh.Trimesh:
+    """Unit icosphere; shading baked for a light along local +z."""
+    s = trimesh.creation.icosphere(subdivisions=1, radius=1.0)
+    return trimesh.Trimesh(vertices=s.vertices, faces=s.faces, vertex_colors=_shade(base_rgb, s.vertices[:, 2]), process=False)
+
+
+def _unlit_mesh(tm: trimesh.Trimesh, rgb, poses) -> pyrender.Mesh:
+    """One colour, whatever the light (shadows)."""
+    c = np.asarray(rgb, float) / 255.0
+    mat = pyrender.MetallicRoughnessMaterial(baseColorFactor=(*c, 1.0))
+    return pyrender.Mesh([pyrender.Primitive(positions=tm.vertices, indices=tm.faces, material=mat, poses=poses)])
+
+
+def _baked_mesh(tm: trimesh.Trimesh, poses) -> pyrender.Mesh:
+    mat = pyrender.MetallicRoughnessMaterial(baseColorFactor=(1.0, 1.0, 1.0, 1.0))
+    colours = np.asarray(tm.visual.vertex_colors, float) / 255.0
+    return pyrender.Mesh([pyrender.Primitive(positions=tm.vertices, indices=tm.faces, color_0=colours, material=mat, poses=poses)])
+
+
+def key_light(camera_pose: np.ndarray) -> np.ndarray:
+    """Unit vector towards the key light: above and to the left of the viewer."""
+    d = camera_pose[:3, :3] @ np.array([-0.45, 0.75, 0.55])
+    return d / np.linalg.norm(d)
+
+
+def bone_matrices(points: np.ndarray, bones: np.ndarray, radius: float, to_light=(0.0, 1.0, 0.0)) -> np.ndarray:
+    """(B, 4, 4) instance matrices mapping the unit cylinder onto each bone.
+
+    Each cylinder is rolled about its axis so that its local +x (where its shading is
+    baked bright) faces the light: the bones look lit at no shading cost.
+    """
+    light = np.asarray(to_light, float)
+    a, b = points[bones[:, 0]], points[bones[:, 1]]
+    z = b - a
+    length = np.linalg.norm(z, axis=1)
+    safe = np.where(length > 1e-9, length, 1.0)
+    zn = z / safe[:, None]
+    zn[length <= 1e-9] = (0.0, 1.0, 0.0)
+    x = light[None] - (zn @ light)[:, None] * zn
+    n = np.linalg.norm(x, axis=1)
+    bad = n < 1e-6
+    if bad.any():  # bone along the light: any perpendicular
+        helper = np.where(np.abs(zn[bad, 1:2]) < 0.9, [[0.0, 1.0, 0.0]], [[1.0, 0.0, 0.0]])
+        x[bad] = np.cross(helper, zn[bad])
+        n[bad] = np.linalg.norm(x[bad], axis=1)
+    x /= n[:, None]
+    y = np.cross(zn, x)
+    m = np.zeros((len(bones), 4, 4))
+    m[:, :3, 0] = x * radius
+    m[:, :3, 1] = y * radius
+    m[:, :3, 2] = zn * np.maximum(length, 1e-6)[:, None]
+    m[:, :3, 3] = a
+    m[:, 3, 3] = 1.0
+    return m
+
+
+def joint_matrices(points: np.ndarray, radius: float, to_light=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """(N, 4, 4) instance matrices for the unit sphere at each point, lit pole towards the light."""
+    z = np.asarray(to_light, float)
+    helper = np.array([0.0, 1.0, 0.0]) if abs(z[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    R = np.stack([x, np.cross(z, x), z], axis=1) * radius
+    m = np.zeros((len(points), 4, 4))
+    m[:, :3, :3] = R
+    m[:, :3, 3] = points
+    m[:, 3, 3] = 1.0
+    return m
+
+
+def shadow_projection(floor: float, light_direction) -> np.ndarray:
+    """4x4 matrix flattening world points onto y = floor along the light (kept invertible)."""
+    d = np.asarray(light_direction, float)
+    d = d / np.linalg.norm(d)
+    if d[1] > -0.05:
+        d = np.array([0.0, -1.0, 0.0])
+    s = np.eye(4)
+    # p' = p - d * (p.y - floor) / d.y, then squash y to a sliver above the floor
+    s[0, 1] = -d[0] / d[1]
+    s[2, 1] = -d[2] / d[1]
+    s[0, 3] = d[0] / d[1] * floor
+    s[2, 3] = d[2] / d[1] * floor
+    s[1, 1] = 1e-3
+    s[1, 3] = floor * (1 - 1e-3) + 2e-3
+    return s
+
+
+def grid_lines(style: Style, floor: float) -> np.ndarray:
+    """(2L, 3) endpoints of the ground grid lines, centred on the origin."""
+    e, step = style.grid_extent, style.grid_spacing
+    ticks = np.arange(-e, e + 1e-9, step)
+    a = np.stack([np.c_[ticks, np.full_like(ticks, floor), np.full_like(ticks, -e)], np.c_[ticks, np.full_like(ticks, floor), np.full_like(ticks, e)]], 1)
+    b = np.stack([np.c_[np.full_like(ticks, -e), np.full_like(ticks, floor), ticks], np.c_[np.full_like(ticks, e), np.full_like(ticks, floor), ticks]], 1)
+    return np.concatenate([a, b]).reshape(-1, 3)
+
+
+class AvatarScene:
+    """A pyrender Scene for one skeleton; `update(points, camera_pose)` poses it for a frame.
+
+    Owned by the renderer (GL resources live in its context): build and use it on the
+    renderer's thread.
+    """
+
+    def __init__(self, skeleton: Skeleton, style: Style = Style(), floor: float = 0.0):
+        self.skeleton, self.style, self.floor = skeleton, style, floor
+        self.bones = skeleton.bones
+        n = len(skeleton.parents)
+        self.scene = pyrender.Scene(bg_color=(*np.asarray(style.background) / 255.0, 1.0), ambient_light=(0.35, 0.35, 0.38))
+        eye = np.eye(4)
+        nb = max(len(self.bones), 1)
+        self._bone_mesh = _baked_mesh(_cylinder(style.bone), np.repeat(eye[None], nb, 0))
+        self._joint_mesh = _baked_mesh(_sphere(style.joint), np.repeat(eye[None], n, 0))
+        # draw order: grid, shadows, then the avatar over them
+        self._grid_node = None
+        if style.show_grid:
+            c = np.asarray(style.grid, float) / 255.0
+            prim = pyrender.Primitive(positions=grid_lines(style, 0.0), mode=pyrender.constants.GLTF.LINES, material=pyrender.MetallicRoughnessMaterial(baseColorFactor=(*c, 1.0)))
+            self._grid_node = self.scene.add(pyrender.Mesh([prim]))
+        self._shadow_meshes = []
+        if style.show_shadow:
+            self._shadow_meshes = [
+                _unlit_mesh(_cylinder(style.shadow), style.shadow, np.repeat(eye[None], nb, 0)),
+                _unlit_mesh(_sphere(style.shadow), style.shadow, np.repeat(eye[None], n, 0)),
+            ]
+            for m in self._shadow_meshes:
+                self.scene.add(m)
+        self.scene.add(self._bone_mesh)
+        self.scene.add(self._joint_mesh)
+        self._to_light = np.array([0.0, 1.0, 0.0])
+        self._camera = pyrender.PerspectiveCamera(yfov=np.radians(40.0))
+        self._camera_node = self.scene.add(self._camera, pose=np.eye(4))
+        self.set_floor(floor)
+
+    def set_floor(self, floor: float) -> None:
+        """Put the ground (grid and shadow) at height `floor`, metres."""
+        self.floor = float(floor)
+        self._shadow = shadow_projection(self.floor, self.style.light_direction)
+        if self._grid_node is not None:
+            pose = np.eye(4)
+            pose[1, 3] = self.floor
+            self.scene.set_pose(self._grid_node, pose)
+
+    def instance_poses(self, points: np.ndarray) -> list[tuple[pyrender.Primitive, np.ndarray]]:
+        """(primitive, new instance matrices) pairs for one frame's points (N, 3), metres."""
+        s = self.style
+        bones = bone_matrices(points, self.bones, s.bone_radius, self._to_light) if len(self.bones) else np.zeros((1, 4, 4))
+        joints = joint_matrices(points, s.joint_radius, self._to_light)
+        out = [(self._bone_mesh.primitives[0], bones), (self._joint_mesh.primitives[0], joints)]
+        if self._shadow_meshes:
+            out += [(self._shadow_meshes[0].primitives[0], self._shadow @ bones), (self._shadow_meshes[1].primitives[0], self._shadow @ joints)]
+        return out
+
+    def set_camera(self, pose: np.ndarray, fov_y_deg: float, znear: float, zfar: float, aspect: float) -> None:
+        self._to_light = key_light(pose)
+        self._camera.yfov = np.radians(fov_y_deg)
+        self._camera.znear, self._camera.zfar = znear, zfar
+        self._camera.aspectRatio = aspect
+        self.scene.set_pose(self._camera_node, pose)
