@@ -81,6 +81,7 @@ class Service:
         self.conn = None
         self.lock = None
         self.next_rescan = 0.0
+        self.rescan_wanted: str | None = None
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -161,6 +162,9 @@ class Service:
                 self._handle(self.inbox.get_nowait())
         except queue.Empty:
             pass
+        if self.rescan_wanted:
+            reason, self.rescan_wanted = self.rescan_wanted, None
+            self._rescan(reason)
         for key in self.tracker.pop_settled():
             self._submit(key)
         if self.debounce.due():
@@ -178,7 +182,7 @@ class Service:
             self.tracker.touch(msg.dest)
             self.tracker.touch(msg.src)
         elif isinstance(msg, watcher.Rescan):
-            self._rescan(msg.reason)
+            self.rescan_wanted = self.rescan_wanted or msg.reason  # once per step, however many
         elif isinstance(msg, _Recorded):
             self.debounce.changed()
         elif isinstance(msg, _Done):

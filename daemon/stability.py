@@ -50,8 +50,12 @@ class StabilityTracker:
         return path in self._seen
 
     def touch(self, path: str) -> None:
-        """Something happened to `path`: its quiet period starts again now."""
-        self._seen[path] = (self.stat(path), self.clock())
+        """Something happened to `path`: its quiet period starts again now, unless it is
+        already waiting with the same size and mtime (a rescan, a close event)."""
+        sig = self.stat(path)
+        if path in self._seen and self._seen[path][0] == sig:
+            return
+        self._seen[path] = (sig, self.clock())
 
     def pop_settled(self) -> list[str]:
         """Paths whose signature held still for `quiet` seconds (or that are gone), removed

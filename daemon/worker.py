@@ -137,13 +137,16 @@ def render_thumbnail_here(motion, out_path: str) -> ThumbnailResult:
 
 
 def _child(job: _Job, conn) -> None:
-    _limit(job.limits.memory_bytes, job.limits.seconds)
-    result, converted = parse_and_convert_here(job.path, job.converted_out, job.limits)
-    conn.send(result)
-    if converted is None or job.thumbnail_out is None:
-        return
-    _limit(job.limits.thumbnail_memory_bytes, job.limits.thumbnail_seconds)
-    conn.send(render_thumbnail_here(converted, job.thumbnail_out))
+    try:
+        _limit(job.limits.memory_bytes, job.limits.seconds)
+        result, converted = parse_and_convert_here(job.path, job.converted_out, job.limits)
+        conn.send(result)
+        if converted is None or job.thumbnail_out is None:
+            return
+        _limit(job.limits.thumbnail_memory_bytes, job.limits.thumbnail_seconds)
+        conn.send(render_thumbnail_here(converted, job.thumbnail_out))
+    except (BrokenPipeError, EOFError):
+        pass  # the daemon went away (killed): nobody to tell
 
 
 # --------------------------------------------------------------------------- the parent
