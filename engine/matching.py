@@ -303,6 +303,56 @@ def database_build_matching_features(
     )
 
 
+# ---- from a motion database -----------------------------------------------------------
+
+_CACHE: dict[tuple[int, bool], tuple[object, MatchingDatabase]] = {}
+
+
+def guess_unit(motion: Motion) -> float:
+    """Metres per file unit from the skeleton's size (a person is 1.5-2 m): 1 for
+    metres (the maximal skeleton), CMU's 0.0254/0.45, inches or centimetres otherwise."""
+    size = float(motion.size)
+    if size < 4.0:
+        return 1.0
+    if size < 45.0:
+        return 0.0254 / 0.45
+    if size < 100.0:
+        return 0.0254
+    return 0.01
+
+
+def matching_database_for(source, *, mirror: bool = True, weights: MatchingWeights | None = None) -> MatchingDatabase:
+    """The MatchingDatabase of a motion database (engine.database.Database: its clips,
+    as loaded from .avdb), a list of (name, Motion), or a MatchingDatabase (returned as is).
+    Built once per database object and kept: the .avdb format needs nothing extra."""
+    if isinstance(source, MatchingDatabase):
+        return source
+    key = (id(source), mirror)
+    hit = _CACHE.get(key)
+    if hit is not None and hit[0] is source and weights is None:
+        return hit[1]
+    if hasattr(source, "skeleton_motion") and hasattr(source, "starts"):
+        starts = np.asarray(source.starts, dtype=np.int64)
+        motions, names = [], []
+        for c in range(len(starts) - 1):
+            a, b = int(starts[c]), int(starts[c + 1])
+            if b - a >= 4:
+                motions.append(source.skeleton_motion(source.rotations[a:b], source.root[a:b]))
+                names.append(str(source.clip_names[c]))
+    else:
+        pairs = list(source)
+        names = [str(n) for n, _ in pairs]
+        motions = [m for _, m in pairs]
+    if not motions:
+        raise ValueError("the database has no clip of at least 4 frames to steer with")
+    mdb = database_build_matching_features(motions, names, mirror=mirror, weights=weights, unit=guess_unit(motions[0]))
+    if weights is None:
+        if len(_CACHE) > 8:
+            _CACHE.clear()
+        _CACHE[key] = (source, mdb)
+    return mdb
+
+
 # ---- queries and search ---------------------------------------------------------------
 
 def trajectory_query(raw_pose_features: np.ndarray, future_positions: np.ndarray, future_headings: np.ndarray) -> np.ndarray:
@@ -362,5 +412,5 @@ __all__ = [
     "TRAJECTORY_TIMES", "FEATURE_GROUPS", "NUM_FEATURES", "SLICES", "MatchingWeights", "MatchingJoints",
     "MatchingDatabase", "SearchResult", "database_build_matching_features", "clip_matching_features",
     "character_frames", "facing_heading", "normalise_features", "trajectory_query", "matching_search",
-    "matching_search_brute_force", "frame_cost", "rotate_ground", "rotate_yaw3", "wrap_angle",
+    "matching_search_brute_force", "frame_cost", "matching_database_for", "guess_unit", "rotate_ground", "rotate_yaw3", "wrap_angle",
 ]

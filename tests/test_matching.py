@@ -147,3 +147,20 @@ def test_database_without_mirror_has_half_the_frames(clips, db):
     plain = database_build_matching_features(motions, names, unit=unit, mirror=False)
     assert plain.num_frames * 2 == db.num_frames
     assert not plain.mirrored.any()
+
+
+def test_features_come_from_a_motion_database_once(tmp_path):
+    database = pytest.importorskip("engine.database")
+    from engine.matching import matching_database_for
+
+    paths = sorted((SAMPLE_ARCHIVE / "walk").glob("walk_0[25]*.bvh"))
+    db = database.create_database([(p.stem, engine.load_bvh(p)) for p in paths], database.Settings(fps=30))
+    out = tmp_path / "walks.avdb"
+    database.save_database(db, out)
+    loaded = database.load_database(out)
+    m = matching_database_for(loaded)
+    assert m.num_frames == 2 * sum(int(b - a) for a, b in zip(loaded.starts[:-1], loaded.starts[1:]) if b - a >= 4)
+    assert m.fps == pytest.approx(30.0)
+    assert matching_database_for(loaded) is m  # cached per database object
+    # metres whatever the file's unit: hips about a metre up
+    assert 0.7 < float(np.median(m.hips_height)) < 1.2
