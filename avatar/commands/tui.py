@@ -1,0 +1,37 @@
+"""avatar tui [ARCHIVE] [--graphics auto|sixel|kitty|halfblock] [--no-daemon]"""
+
+from __future__ import annotations
+
+import os
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("tui", help="the terminal UI: archive, databases, synthesis, playback (the default command)")
+    p.add_argument("archive", nargs="?", default="archive", help="the archive folder (default ./archive)")
+    p.add_argument("--graphics", choices=("auto", "sixel", "kitty", "halfblock"), default="auto",
+                   help="how to draw the avatar: terminal graphics, or coloured half-blocks (works everywhere, "
+                        "also under tmux and SSH); auto asks the terminal")
+    p.add_argument("--no-daemon", action="store_true", help="do not start the archive daemon")
+    p.add_argument("--renderer", choices=("auto", "sketch"), default="auto",
+                   help="auto: the OpenGL renderer when it works, else a stick figure; sketch: always the stick figure")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    os.environ.setdefault("COLORTERM", "truecolor")  # before Textual starts: else 256 colours
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    root = Path(args.archive)
+    if not root.is_dir():
+        print(f"avatar: no archive folder {root} (create it, or name another)")
+        return 2
+    graphics = args.graphics
+    if graphics != "halfblock":
+        import textual_image.renderable  # noqa: F401  detects the terminal: before App.run()
+    from tui.widgets.viewport import resolve_graphics
+    from tui.app import AvatarApp
+
+    app = AvatarApp(root, graphics=resolve_graphics(graphics), start_daemon=not args.no_daemon, renderer=args.renderer)
+    app.run()
+    return 0

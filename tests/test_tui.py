@@ -1,0 +1,173 @@
+"""Pilot tests of the TUI (App.run_test) on a small real archive, indexed by the real
+daemon (`avatar daemon --once`). Playback runs on a ManualClock: deterministic."""
+
+from __future__ import annotations
+
+import asyncio
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import ROOT, SAMPLE_ARCHIVE
+
+from tui.app import AvatarApp
+from tui.clock import ManualClock
+from tui.screenshot import screen_text
+
+BROKEN = "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n"
+
+
+def make_archive(root):
+    (root / "walk").mkdir(parents=True)
+    (root / "run").mkdir()
+    (root / "bad").mkdir()
+    shutil.copy(SAMPLE_ARCHIVE / "walk" / "walk_02_01.bvh", root / "walk")
+    shutil.copy(SAMPLE_ARCHIVE / "run" / "run_09_01.bvh", root / "run")
+    (root / "bad" / "broken.bvh").write_text(BROKEN)
+    return root
+
+
+@pytest.fixture(scope="module")
+def indexed_archive(tmp_path_factory):
+    root = make_archive(tmp_path_factory.mktemp("archive") / "archive")
+    subprocess.run([sys.executable, "-m", "avatar", "daemon", str(root), "--once"], cwd=ROOT, capture_output=True, timeout=120)
+    return root
+
+
+def new_app(root, **kw):
+    kw.setdefault("clock", ManualClock())
+    return AvatarApp(root, start_daemon=False, default_database=False, renderer="sketch", **kw)
+
+
+async def until(pilot, predicate, seconds=10.0):
+    for _ in range(int(seconds / 0.05)):
+        if predicate():
+            return True
+        await pilot.pause(0.05)
+    return predicate()
+
+
+def test_archive_lists_clips_by_category_shows_errors_and_sees_a_dropped_file(tmp_path, indexed_archive):
+    root = tmp_path / "archive"
+    shutil.copytree(indexed_archive, root)
+
+    async def run():
+        app = new_app(root)
+        async with app.run_test(size=(120, 30)) as pilot:
+            assert await until(pilot, lambda: len(app.entries) == 3)
+            screen = app.screen
+            assert type(screen).__name__ == "ArchiveScreen"
+            assert [r.category for r in app.entries] == ["bad", "run", "walk"]
+            broken = next(r for r in app.entries if r.category == "bad")
+            assert broken.status == "error" and "brace" in broken.error
+            text = screen_text(app)
+            assert "walk_02_01" in text and "run_09_01" in text
+            assert "error" in text and "brace" in text  # the first row is selected: its error shows
+            # a file dropped into the folder appears without a restart; its name is data, not markup
+            shutil.copy(SAMPLE_ARCHIVE / "walk" / "walk_02_02.bvh", root / "walk" / "[red]dropped.bvh")
+            assert await until(pilot, lambda: any("dropped" in r.path for r in app.entries))
+            await pilot.pause(0.1)
+            assert "[red]dropped" in screen_text(app)
+
+    asyncio.run(run())
+
+
+def test_player_plays_deterministically_on_the_injected_clock(indexed_archive):
+    clock = ManualClock()
+
+    async def run():
+        app = new_app(indexed_archive, clock=clock)
+        async with app.run_test(size=(100, 30)) as pilot:
+            assert await until(pilot, lambda: len(app.entries) == 3)
+            table = app.screen.query_one("ClipTable")
+            table.move_cursor(row=[r.category for r in app.entries].index("walk"))
+            await pilot.press("enter")
+            assert await until(pilot, lambda: type(app.screen).__name__ == "PlayerScreen" and app.screen.item is not None)
+            view = app.screen.view
+            viewport = view.query_one("Viewport")
+            fps = view.playback.fps
+            assert view.frame == 0
+            assert await until(pilot, lambda: viewport.image is not None)
+            first = viewport.image.copy()
+            clock.advance(1.0)
+            assert await until(pilot, lambda: view.frame == int(fps))
+            assert await until(pilot, lambda: not np.array_equal(viewport.image, first))
+            await pilot.press("space")  # pause: time passes, the frame stays
+            clock.advance(1.0)
+            await pilot.pause(0.2)
+            assert view.frame == int(fps) and not view.playback.playing
+            await pilot.press("full_stop", "full_stop")
+            assert view.frame == int(fps) + 2
+            await pilot.press("comma")
+            assert view.frame == int(fps) + 1
+            await pilot.press("end")
+            assert view.frame == view.playback.num_frames - 1
+            await pilot.press("x")
+            assert view.frame == 0
+            await pilot.press("l")
+            assert view.playback.loop is False
+            await pilot.press("right_square_bracket")
+            assert view.playback.speed == 1.5
+            yaw = view.camera.yaw
+            await pilot.press("left", "plus", "c")
+            assert view.camera.yaw != yaw and view.camera.zoom > 1 and view.camera.tracking is False
+            # scrub: a click in the middle of the timeline seeks to the middle
+            timeline = view.query_one("Timeline")
+            await pilot.click(timeline, offset=(timeline.size.width // 2, 0))
+            assert abs(view.frame - view.playback.num_frames // 2) <= view.playback.num_frames // timeline.size.width + 1
+            text = screen_text(app)
+            assert "walk_02_01" in text and f"frame {view.frame + 1}/" in text
+
+    asyncio.run(run())
+
+
+def test_help_screen_command_palette_and_escape(indexed_archive):
+    async def run():
+        app = new_app(indexed_archive)
+        async with app.run_test(size=(100, 30)) as pilot:
+            await pilot.press("question_mark")
+            assert type(app.screen).__name__ == "HelpScreen"
+            assert "choice mode" in screen_text(app)
+            await pilot.press("escape")
+            assert type(app.screen).__name__ == "ArchiveScreen"
+            await pilot.press("ctrl+p")
+            await pilot.pause(0.2)
+            await pilot.press(*"convert")
+            await pilot.pause(0.5)
+            assert "Convert a file" in screen_text(app)
+            await pilot.press("escape")
+            await pilot.pause(0.1)
+            assert type(app.screen).__name__ == "ArchiveScreen"
+            await pilot.press("g")  # the steering screen's key works whether or not it is built
+
+    asyncio.run(run())
+
+
+def test_settings_form_validates_and_escape_closes(indexed_archive):
+    async def run():
+        app = new_app(indexed_archive)
+        async with app.run_test(size=(110, 32)) as pilot:
+            await pilot.press("d")
+            assert type(app.screen).__name__ == "DatabasesScreen"
+            await pilot.press("e")
+            form = app.screen
+            assert type(form).__name__ == "SettingsScreen"
+            sigma = form.query_one("#field-sigma")
+            sigma.value = "-3"
+            await pilot.pause(0.1)
+            assert "must be > 0" in screen_text(app)
+            assert form.query_one("#apply").disabled
+            await pilot.press("enter")  # refused while invalid
+            assert app.screen is form
+            sigma.value = "2"
+            weights = form.query_one("#field-joint_weights")
+            weights.value = "LeftFoot=2, nonsense"
+            await pilot.pause(0.1)
+            assert "Joint=weight" in screen_text(app)
+            await pilot.press("escape")
+            assert type(app.screen).__name__ == "DatabasesScreen"
+            assert app.session.settings["sigma"] == "1.0"  # unchanged: the form was cancelled
+
+    asyncio.run(run())

@@ -1,0 +1,210 @@
+"""The avatar App: thin. It owns the services (archive feed, daemon it started, render
+thread, the current database, clock), the screen registry and the global bindings.
+Screens get what they show as attributes and report back by message."""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+from typing import Iterable
+
+from textual import work
+from textual.app import App, SystemCommand
+from textual.binding import Binding
+from textual.screen import Screen
+
+from avatar.text import printable
+
+from . import archive_feed
+from .clock import Clock, real_clock
+from .messages import ClipAction, PlayItem
+from .render_thread import RenderThread
+
+# The screen registry: name -> "module:Class" (imported when first shown). The
+# Steering screen (issue 9) lands in tui/screens/steering.py; until then its key says so.
+SCREENS_BY_NAME: dict[str, str] = {
+    "archive": "tui.screens.archive:ArchiveScreen",
+    "databases": "tui.screens.databases:DatabasesScreen",
+    "player": "tui.screens.player:PlayerScreen",
+    "synthesis": "tui.screens.synthesis:SynthesisScreen",
+    "steering": "tui.screens.steering:SteeringScreen",
+}
+
+POLL_SECONDS = 0.5
+
+
+def load_clip_motion(row):
+    """A clip's motion for the player: its maximal-skeleton conversion when the daemon
+    made one, else the original file."""
+    import engine
+
+    if row.converted_path:
+        converted = Path(row.file).parents[len(Path(row.path).parts) - 1] / row.converted_path
+        if converted.is_file():
+            return engine.load_bvh(converted)
+    return engine.load_bvh(row.file)
+
+
+class AvatarApp(App):
+    TITLE = "avatar"
+    CSS_PATH = "app.tcss"
+    BINDINGS = [
+        Binding("a", "show('archive')", "Archive"),
+        Binding("d", "show('databases')", "Databases"),
+        Binding("p", "show('player')", "Player"),
+        Binding("s", "show('synthesis')", "Synthesis"),
+        Binding("g", "show('steering')", "Steering", show=False),
+        Binding("question_mark,f1", "help", "Help"),
+        Binding("q", "quit", "Quit"),
+    ]
+
+    def __init__(self, archive_root: str | Path = "archive", graphics: str = "halfblock", clock: Clock = real_clock,
+                 start_daemon: bool = True, renderer: str = "auto", default_database: bool = True) -> None:
+        super().__init__()
+        self.archive_root = Path(archive_root).resolve()
+        self.graphics = graphics
+        self.clock = clock
+        self.want_daemon = start_daemon
+        self.want_default_database = default_database
+        self.feed = archive_feed.ArchiveFeed(self.archive_root)
+        self.entries: list = []
+        self.render_thread = RenderThread(prefer=renderer)
+        self.daemon_process = None
+        self.session = None  # tui.session.DatabaseSession, created on mount
+        self.sub_title = printable(str(self.archive_root))
+
+    # ---- lifecycle ---------------------------------------------------------------
+    def on_mount(self) -> None:
+        self.render_thread.start()
+        if self.want_daemon:
+            self.daemon_process = archive_feed.start_daemon(self.archive_root)
+        from .session import DatabaseSession
+
+        self.session = DatabaseSession(self)
+        self.action_show("archive")
+        self.poll_archive()
+        self.set_interval(POLL_SECONDS, self.poll_archive)
+        if self.want_default_database:
+            self.session.open_default()
+
+    def on_unmount(self) -> None:
+        self.render_thread.stop()
+        archive_feed.stop_daemon(self.daemon_process)  # only one this app started
+
+    # ---- screens -----------------------------------------------------------------
+    def view_args(self) -> dict:
+        return {"render": self.render_thread, "clock": self.clock, "graphics": self.graphics}
+
+    def make_screen(self, name: str) -> Screen | None:
+        module, _, cls = SCREENS_BY_NAME[name].partition(":")
+        try:
+            factory = getattr(importlib.import_module(module), cls)
+        except ModuleNotFoundError as exc:
+            if exc.name == module:
+                return None
+            raise
+        if name == "archive":
+            return factory(self.archive_root)
+        return factory(self.view_args())
+
+    def get_named_screen(self, name: str) -> Screen | None:
+        if not self.is_screen_installed(name):
+            screen = self.make_screen(name)
+            if screen is None:
+                return None
+            self.install_screen(screen, name)
+        return self.get_screen(name)
+
+    def action_show(self, name: str) -> None:
+        screen = self.get_named_screen(name)
+        if screen is None:
+            self.notify(f"The {name} screen is not built yet.", severity="warning")
+            return
+        if name == "archive":
+            screen.show_rows(self.entries, self.feed.source)
+        from textual.screen import ModalScreen
+
+        while isinstance(self.screen, ModalScreen):
+            self.pop_screen()
+        if self.screen is screen:
+            return
+        if len(self.screen_stack) <= 1:
+            self.push_screen(screen)
+        else:
+            self.switch_screen(screen)
+
+    def action_help(self) -> None:
+        from .screens.help import HelpScreen
+
+        if not isinstance(self.screen, HelpScreen):
+            self.push_screen(HelpScreen())
+
+    def get_system_commands(self, screen: Screen) -> Iterable[SystemCommand]:
+        yield from super().get_system_commands(screen)
+        yield SystemCommand("Archive", "Clips by category (a)", lambda: self.action_show("archive"))
+        yield SystemCommand("Databases", "Motion databases and their settings (d)", lambda: self.action_show("databases"))
+        yield SystemCommand("Player", "The player (p)", lambda: self.action_show("player"))
+        yield SystemCommand("Synthesis", "Random walks and choice mode (s)", lambda: self.action_show("synthesis"))
+        yield SystemCommand("Steering", "Steer the avatar (g)", lambda: self.action_show("steering"))
+        yield SystemCommand("Convert a file", "Convert the selected archive clip to the maximal skeleton and write a BVH",
+                            self.command_convert)
+        yield SystemCommand("Build the default database", "walk + run clips at 30 fps into .avatar/default.avdb",
+                            lambda: self.session.open_default(rebuild=True))
+        yield SystemCommand("Help", "Keys of every screen (?)", self.action_help)
+
+    def command_convert(self) -> None:
+        screen = self.get_named_screen("archive")
+        self.action_show("archive")
+        screen.action_convert()
+
+    # ---- the archive ---------------------------------------------------------------
+    @work(thread=True, exclusive=True, group="archive-poll")
+    def poll_archive(self) -> None:
+        rows = self.feed.poll()
+        if rows is not None:
+            self.call_from_thread(self._entries_arrived, rows)
+
+    def _entries_arrived(self, rows: list) -> None:
+        self.entries = rows
+        if self.is_screen_installed("archive"):
+            self.get_screen("archive").show_rows(rows, self.feed.source)
+
+    def on_clip_action(self, message: ClipAction) -> None:
+        row = message.row
+        if message.action == "preview":
+            self.notify(f"Loading {printable(row.name)}…", timeout=2)
+            self.load_and_play(row)
+        elif message.action == "convert":
+            self.convert_clip(row, message.target)
+        elif message.action in ("base", "add"):
+            self.session.clip_action(row, message.action)
+
+    @work(thread=True, exclusive=True, group="load-clip")
+    def load_and_play(self, row) -> None:
+        try:
+            motion = load_clip_motion(row)
+        except Exception as exc:
+            self.call_from_thread(self.notify, printable(str(exc)), title="Cannot load", severity="error")
+            return
+        self.call_from_thread(self.play, PlayItem(motion, row.path))
+
+    def play(self, item: PlayItem) -> None:
+        screen = self.get_named_screen("player")
+        screen.play(item)
+        self.action_show("player")
+
+    @work(thread=True, group="convert")
+    def convert_clip(self, row, target: str) -> None:
+        import engine
+
+        try:
+            from engine import retarget
+
+            motion, report = retarget.convert(engine.load_bvh(row.file))
+            engine.save_bvh(motion, target)
+        except Exception as exc:
+            self.call_from_thread(self.notify, printable(f"{type(exc).__name__}: {exc}"), title="Convert failed", severity="error")
+            return
+        summary = getattr(report, "summary", None)
+        text = summary() if callable(summary) else ""
+        self.call_from_thread(self.notify, printable(f"wrote {target} {text}"), title="Converted")

@@ -1,0 +1,182 @@
+"""What the archive screen lists: the archive's SQLite index (engine.archive, written
+by the daemon) when it exists, else the BVH files in the folder, read from their headers.
+Also starts the daemon for an archive when none runs (and stops only one it started)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class ClipRow:
+    path: str  # relative to the archive root
+    category: str
+    status: str  # ok / failed / pending / unindexed ...
+    error: str = ""
+    frames: int = 0
+    fps: float = 0.0
+    duration: float = 0.0
+    converted_path: str = ""
+    file: str = ""  # absolute path of the original
+
+    @property
+    def name(self) -> str:
+        return Path(self.path).stem
+
+
+def _archive_module():
+    try:
+        from engine import archive
+
+        return archive
+    except ImportError:
+        return None
+
+
+def _category(rel: Path) -> str:
+    return rel.parts[0] if len(rel.parts) > 1 else "(top)"
+
+
+def _header_row(root: Path, path: Path) -> ClipRow:
+    rel = path.relative_to(root)
+    frames, frame_time, error = 0, 0.0, ""
+    try:
+        with open(path, "r", errors="replace") as f:
+            for _ in range(20000):
+                line = f.readline()
+                if not line:
+                    break
+                s = line.strip()
+                if s.startswith("Frames:"):
+                    frames = int(s.split(":", 1)[1])
+                elif s.startswith("Frame Time:"):
+                    frame_time = float(s.split(":", 1)[1])
+                    break
+    except (OSError, ValueError) as exc:
+        error = str(exc)
+    fps = 1.0 / frame_time if frame_time > 0 else 0.0
+    status = "failed" if error or not frames else "unindexed"
+    return ClipRow(str(rel), _category(rel), status, error or ("" if frames else "no MOTION header"), frames, fps,
+                   frames * frame_time, "", str(path))
+
+
+class ArchiveFeed:
+    """`poll()` returns the rows when something changed since the last call, else None."""
+
+    def __init__(self, root: str | os.PathLike) -> None:
+        self.root = Path(root).resolve()
+        self._archive = _archive_module()
+        self._last = None
+        self._conn = None
+        self.source = "index" if self._archive else "folder"
+
+    def _index_rows(self) -> tuple[object, list[ClipRow]] | None:
+        arch = self._archive
+        if not arch.index_path(self.root).exists():
+            return None
+        try:
+            # a fresh connection each poll: polls run in worker threads, and sqlite3
+            # connections belong to the thread that opened them
+            self.close()
+            self._conn = arch.open_index(self.root, readonly=True)
+            token = arch.generation(self._conn)
+            rows = []
+            for e in arch.list_entries(self._conn):
+                rel = Path(e.path)
+                if rel.is_absolute():
+                    try:
+                        rel = rel.relative_to(self.root)
+                    except ValueError:
+                        pass
+                rows.append(ClipRow(
+                    str(rel), getattr(e, "category", "") or _category(rel), str(getattr(e, "status", "")),
+                    str(getattr(e, "error", "") or ""), int(getattr(e, "frames", 0) or 0), float(getattr(e, "fps", 0.0) or 0.0),
+                    float(getattr(e, "duration", 0.0) or 0.0), str(getattr(e, "converted_path", "") or ""),
+                    str(arch.original_path(self.root, e))))
+            self.close()
+            return token, rows
+        except Exception:
+            self.close()
+            return None
+
+    def _folder_stamp(self) -> tuple:
+        files = sorted(p for p in self.root.rglob("*.bvh") if ".avatar" not in p.relative_to(self.root).parts)
+        stamp = []
+        for p in files:
+            try:
+                st = p.stat()
+                stamp.append((str(p), st.st_mtime_ns, st.st_size))
+            except OSError:
+                pass
+        return tuple(stamp)
+
+    def poll(self) -> list[ClipRow] | None:
+        """Index rows, plus files in the folder the index does not know yet (so a dropped
+        file shows at once, as 'unindexed', until the daemon has read it)."""
+        stamp = self._folder_stamp()
+        got = self._index_rows() if self._archive else None
+        generation, index_rows = got if got is not None else (None, [])
+        token = (generation, stamp)
+        if token == self._last:
+            return None
+        self.source = "index" if got is not None else "folder"
+        known = {r.file for r in index_rows}
+        extra = [_header_row(self.root, Path(f)) for f, _, _ in stamp if f not in known]
+        self._last = token
+        return sorted(index_rows + extra, key=lambda r: (r.category, r.path))
+
+    def close(self) -> None:
+        if self._conn is not None:
+            try:
+                self._conn.close()
+            except Exception:
+                pass
+            self._conn = None
+
+
+def daemon_is_running(root: Path) -> bool:
+    arch = _archive_module()
+    if arch is None or not hasattr(arch, "daemon_running"):
+        return False
+    try:
+        return bool(arch.daemon_running(root))
+    except Exception:
+        return False
+
+
+def daemon_available() -> bool:
+    try:
+        import importlib.util
+
+        return importlib.util.find_spec("avatar.commands.daemon") is not None
+    except Exception:
+        return False
+
+
+def start_daemon(root: Path) -> subprocess.Popen | None:
+    """Start `avatar daemon ROOT` detached, logging to ROOT/.avatar/daemon.log, unless
+    one already runs for this archive (then leave it alone) or there is no daemon yet."""
+    if not daemon_available() or daemon_is_running(root):
+        return None
+    log_dir = root / ".avatar"
+    log_dir.mkdir(parents=True, exist_ok=True)
+    log = open(log_dir / "daemon.log", "ab")
+    try:
+        return subprocess.Popen([sys.executable, "-m", "avatar", "daemon", str(root)], stdin=subprocess.DEVNULL,
+                                stdout=log, stderr=log, start_new_session=True, cwd=str(root.parent))
+    finally:
+        log.close()
+
+
+def stop_daemon(proc: subprocess.Popen | None) -> None:
+    if proc is None or proc.poll() is not None:
+        return
+    proc.terminate()
+    try:
+        proc.wait(timeout=3)
+    except subprocess.TimeoutExpired:
+        proc.kill()

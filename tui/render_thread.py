@@ -1,0 +1,96 @@
+"""The one render thread. It owns the renderer (EGL allows one per process, used from
+one thread), keeps only the newest request per viewport and posts FrameReady back."""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .camera import Camera
+from .messages import FrameReady
+
+
+@dataclass(frozen=True)
+class RenderRequest:
+    positions: np.ndarray  # (J, 3) world, file units
+    parents: np.ndarray
+    centre: np.ndarray  # (3,) point the camera looks at
+    height: float  # a length scale (character height), file units
+    camera: Camera
+    width: int  # pixels
+    pixel_height: int
+    serial: int
+
+
+def make_renderer(width: int, height: int, prefer: str = "auto"):
+    """The real offscreen renderer if engine.render is there and works, else the sketch."""
+    if prefer != "sketch":
+        try:
+            from . import engine_render
+
+            return engine_render.make(width, height)
+        except Exception:  # no EGL, no engine.render yet: draw the stick figure
+            pass
+    from .sketch import SketchRenderer
+
+    return SketchRenderer(width, height)
+
+
+class RenderThread:
+    """Start once per app; `submit(target, request)` from the event loop, any number of times."""
+
+    def __init__(self, prefer: str = "auto") -> None:
+        self.prefer = prefer
+        self._pending: dict[int, tuple[Any, RenderRequest]] = {}
+        self._cond = threading.Condition()
+        self._stop = False
+        self._thread = threading.Thread(target=self._run, name="avatar-render", daemon=True)
+        self.renderer_name = "(starting)"
+        self.frames_drawn = 0
+        self.error: str | None = None
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def submit(self, target, request: RenderRequest) -> None:
+        with self._cond:
+            self._pending[id(target)] = (target, request)
+            self._cond.notify()
+
+    def stop(self) -> None:
+        with self._cond:
+            self._stop = True
+            self._cond.notify()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+
+    def _run(self) -> None:
+        renderer = None
+        size = None
+        while True:
+            with self._cond:
+                while not self._pending and not self._stop:
+                    self._cond.wait()
+                if self._stop:
+                    break
+                _, (target, req) = self._pending.popitem()
+            try:
+                if renderer is None:
+                    renderer = make_renderer(req.width, req.pixel_height, self.prefer)
+                    self.renderer_name = getattr(renderer, "name", type(renderer).__name__)
+                    size = (req.width, req.pixel_height)
+                elif size != (req.width, req.pixel_height):
+                    renderer.resize(req.width, req.pixel_height)
+                    size = (req.width, req.pixel_height)
+                image = renderer.render(req.positions, req.parents, req.centre, req.height, req.camera)
+                self.frames_drawn += 1
+            except Exception as exc:  # keep the thread alive; show the error instead
+                self.error = f"{type(exc).__name__}: {exc}"
+                continue
+            target.post_message(FrameReady(image, req.serial))
+        close = getattr(renderer, "close", None)
+        if close:
+            close()

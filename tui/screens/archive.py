@@ -1,0 +1,121 @@
+"""Archive screen: the clips by category, live from the archive's index (a file dropped
+into the folder appears without a restart; a failed one shows its error)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rich.text import Text
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Horizontal, Vertical
+from textual.screen import Screen
+from textual.widgets import DataTable, Footer, Header, Static
+
+from avatar.text import printable
+
+from ..messages import ClipAction
+from ..widgets.clip_table import ClipTable
+from .dialogs import AskDialog
+
+
+class ArchiveScreen(Screen):
+    BINDINGS = [
+        Binding("enter", "preview", "Preview"),
+        Binding("v", "convert", "Convert"),
+        Binding("b", "base", "New DB from clip", show=False),
+        Binding("i", "add", "Add to DB", show=False),
+    ]
+
+    def __init__(self, root: Path, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.root = root
+        self.rows: list = []
+        self.source = ""
+
+    def compose(self) -> ComposeResult:
+        yield Header()
+        with Horizontal():
+            yield ClipTable(id="clips")
+            with Vertical(id="clip-side"):
+                yield Static(id="summary", markup=False)
+                yield Static(id="detail", markup=False)
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.sub_title = "Archive"
+        self._render_rows()
+
+    def show_rows(self, rows: list, source: str = "") -> None:
+        """Attributes down: the app hands over the current entries."""
+        self.rows, self.source = rows, source
+        if self.is_mounted:
+            self._render_rows()
+
+    def _render_rows(self) -> None:
+        rows, source = self.rows, self.source
+        self.query_one(ClipTable).show_rows(rows)
+        counts: dict[str, int] = {}
+        for r in rows:
+            counts[r.status] = counts.get(r.status, 0) + 1
+        text = Text(f"{printable(str(self.root))}\n", style="bold")
+        text.append(f"{len(rows)} clips  " + "  ".join(f"{k} {v}" for k, v in sorted(counts.items())))
+        if source:
+            text.append(f"\nfrom the {source}")
+        self.query_one("#summary", Static).update(text)
+        self._show_detail()
+
+    def on_data_table_row_selected(self, event: DataTable.RowSelected) -> None:
+        event.stop()
+        self.action_preview()
+
+    def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
+        self._show_detail()
+
+    def _show_detail(self) -> None:
+        row = self.query_one(ClipTable).selected_row()
+        detail = self.query_one("#detail", Static)
+        if row is None:
+            detail.update(Text("No clips yet: drop BVH files into the archive folder.", style="italic"))
+            return
+        t = Text("\n")
+        t.append(printable(row.path) + "\n", style="bold")
+        t.append(f"status {row.status}\n")
+        if row.frames:
+            t.append(f"{row.frames} frames at {row.fps:.0f} fps, {row.duration:.1f} s\n")
+        if row.converted_path:
+            t.append(f"converted: {printable(row.converted_path)}\n")
+        if row.error:
+            t.append("\n" + printable(row.error), style="bold red")
+        detail.update(t)
+
+    def selected(self):
+        return self.query_one(ClipTable).selected_row()
+
+    def action_preview(self) -> None:
+        row = self.selected()
+        if row is not None:
+            self.post_message(ClipAction(row, "preview"))
+
+    def action_base(self) -> None:
+        row = self.selected()
+        if row is not None:
+            self.post_message(ClipAction(row, "base"))
+
+    def action_add(self) -> None:
+        row = self.selected()
+        if row is not None:
+            self.post_message(ClipAction(row, "add"))
+
+    def action_convert(self) -> None:
+        row = self.selected()
+        if row is None:
+            return
+        default = str(Path.cwd() / f"{row.name}.maximal.bvh")
+
+        def done(target: str | None) -> None:
+            if target:
+                self.post_message(ClipAction(row, "convert", target))
+
+        self.app.push_screen(AskDialog(f"Convert {printable(row.path)} to the maximal skeleton; write to:", default,
+                                       validate=lambda v: "" if v.endswith(".bvh") else "the output must end in .bvh"), done)

@@ -1,0 +1,82 @@
+"""Player screen: the viewport fed by the render thread, transport and camera keys,
+the frame number, the current clip and each transition as it happens."""
+
+from __future__ import annotations
+
+from rich.text import Text
+from textual.app import ComposeResult
+from textual.containers import Horizontal, Vertical
+from textual.screen import Screen
+from textual.widgets import Footer, Header, RichLog, Static
+
+from avatar.text import printable
+
+from ..messages import FrameShown, PlayItem
+from ..widgets.player_view import PlayerView
+
+
+class PlayerScreen(Screen):
+    def __init__(self, view_args: dict, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.view_args = view_args
+        self.item: PlayItem | None = None
+        self._segment = None
+        self.transitions_seen = 0
+
+    def compose(self) -> ComposeResult:
+        yield Header()
+        with Horizontal():
+            yield PlayerView(id="player-view", **self.view_args)
+            with Vertical(id="player-side"):
+                yield Static("Nothing to play yet: pick a clip on the Archive screen (a) and press Enter.", id="now", markup=False)
+                yield RichLog(id="transitions", markup=False, max_lines=200)
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.sub_title = "Player"
+        if self.item is not None:
+            self._start(self.item)
+        self.query_one(PlayerView).focus()
+
+    @property
+    def view(self) -> PlayerView:
+        return self.query_one(PlayerView)
+
+    def play(self, item: PlayItem) -> None:
+        """Attributes down: what to play."""
+        self.item = item
+        self._segment = None
+        if self.is_mounted:
+            self._start(item)
+
+    def _start(self, item: PlayItem) -> None:
+        self.view.set_item(item)
+        log = self.query_one("#transitions", RichLog)
+        log.clear()
+        log.write(Text(f"playing {printable(item.title)}", style="bold"))
+        self._show_now(0)
+
+    def on_frame_shown(self, message: FrameShown) -> None:
+        message.stop()
+        self._show_now(message.frame)
+
+    def _show_now(self, frame: int) -> None:
+        item = self.item
+        if item is None:
+            return
+        seg = item.segment_at(frame)
+        m = item.motion
+        t = Text()
+        t.append(printable(item.title) + "\n", style="bold")
+        t.append(f"{m.num_frames} frames, {m.fps:.0f} fps, {m.num_joints} joints\n")
+        t.append(f"frame {frame + 1}\n")
+        if seg is not None:
+            t.append("clip ")
+            t.append(printable(seg.clip), style="bold cyan")
+            t.append(f" frame {seg.source_frame + frame - seg.start}\n")
+            if self._segment is not None and seg != self._segment:
+                self.transitions_seen += 1
+                self.query_one("#transitions", RichLog).write(
+                    Text(f"{frame:6d}  → {printable(seg.clip)}:{seg.source_frame}"))
+            self._segment = seg
+        self.query_one("#now", Static).update(t)

@@ -1,0 +1,250 @@
+"""Synthesis screen: random walks through the database (the seed shown and settable)
+and choice mode after Lee et al. 2002: the top-k upcoming transitions, each with its
+probability and a small top-down preview of its root path, taken with keys 1-9.
+`w` saves the generated motion as BVH."""
+
+from __future__ import annotations
+
+import random
+from pathlib import Path
+
+from rich.text import Text
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Horizontal, Vertical
+from textual.screen import Screen
+from textual.widgets import Footer, Header, Static
+
+from avatar.text import printable
+
+from .. import graph
+from ..messages import DatabaseReady, FrameShown, Progress
+from ..widgets.minimap import RootMiniMap
+from ..widgets.player_view import PlayerView
+from .dialogs import AskDialog
+
+TOP_K = 4
+WALK_SECONDS = 20.0
+LOOKAHEAD_SECONDS = 1.0  # choice mode extends the walk when less than this is left
+
+
+def _int_or_error(v: str) -> str:
+    try:
+        int(v)
+        return ""
+    except ValueError:
+        return "a whole number"
+
+
+class ChoiceRow(Horizontal):
+    def __init__(self, index: int, **kwargs) -> None:
+        super().__init__(classes="choice", **kwargs)
+        self.index = index
+
+    def compose(self) -> ComposeResult:
+        yield RootMiniMap()
+        yield Static("", markup=False)
+
+    def show(self, choice: graph.Choice | None, past=None) -> None:
+        self.display = choice is not None
+        if choice is None:
+            return
+        self.query_one(RootMiniMap).set_path(choice.root_path, past)
+        t = Text()
+        t.append(f"{self.index + 1}", style="bold reverse")
+        t.append(f"  {choice.probability:5.1%}\n")
+        t.append(printable(choice.clip), style="cyan")
+        t.append(f"\nframe {choice.frame}")
+        self.query_one(Static).update(t)
+
+
+class SynthesisScreen(Screen):
+    BINDINGS = [
+        Binding("n", "randomize", "Random walk"),
+        Binding("e", "seed", "Seed"),
+        Binding("m", "choice_mode", "Choice mode"),
+        Binding("w", "save", "Save BVH"),
+        *[Binding(str(i), f"pick({i - 1})", f"Take {i}", show=False) for i in range(1, 10)],
+    ]
+
+    def __init__(self, view_args: dict, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.view_args = view_args
+        self.seed = 1
+        self.choice_mode = False
+        self.live: graph.LiveWalk | None = None
+        self.choices: list[graph.Choice] = []
+        self.item = None
+        self.transitions: list[str] = []
+
+    def compose(self) -> ComposeResult:
+        yield Header()
+        with Horizontal():
+            yield PlayerView(id="synth-view", **self.view_args)
+            with Vertical(id="synth-side"):
+                yield Static(id="synth-state", markup=False)
+                for i in range(TOP_K):
+                    yield ChoiceRow(i, id=f"choice-{i}")
+                yield Static(id="synth-log", markup=False)
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.sub_title = "Synthesis"
+        self.show_choices()
+        self.show_state()
+        self.query_one(PlayerView).focus()
+
+    @property
+    def view(self) -> PlayerView:
+        return self.query_one(PlayerView)
+
+    @property
+    def database(self):
+        return self.app.session.database
+
+    def show_state(self, note: str = "") -> None:
+        t = Text()
+        t.append(f"seed {self.seed}", style="bold")
+        t.append(f"   {'choice mode' if self.choice_mode else 'random walk'}\n")
+        if self.database is None:
+            problem = graph.available()
+            t.append(printable(problem) if problem else "no database yet (building the default…)", style="yellow")
+            t.append("\n")
+        if note:
+            t.append(printable(note) + "\n")
+        t.append("n new walk · e seed · m choice mode · w save", style="dim")
+        self.query_one("#synth-state", Static).update(t)
+
+    def show_choices(self) -> None:
+        past = None
+        if self.live is not None:
+            past = self.live.root_path_so_far()
+        for i in range(TOP_K):
+            self.query_one(f"#choice-{i}", ChoiceRow).show(self.choices[i] if i < len(self.choices) else None, past)
+
+    def _log(self) -> None:
+        self.query_one("#synth-log", Static).update(Text("\n".join(self.transitions[-8:])))
+
+    # ---- random walks ------------------------------------------------------------
+    def action_randomize(self, seed: int | None = None) -> None:
+        if self.database is None:
+            self.show_state("no database to walk through yet")
+            return
+        if seed is None:
+            self.seed = random.randrange(1, 100000)
+        self.choice_mode = False
+        self.live = None
+        self.choices = []
+        self.show_choices()
+        self.show_state("walking…")
+        self.run_worker(lambda: self._walk(self.database, self.seed), thread=True, exclusive=True, group="walk")
+
+    def _walk(self, db, seed: int) -> None:
+        try:
+            item = graph.random_walk(db, seed, WALK_SECONDS)
+        except Exception as exc:
+            self.app.call_from_thread(self.show_state, f"{type(exc).__name__}: {exc}")
+            return
+        self.app.call_from_thread(self._play, item)
+
+    def _play(self, item, keep: bool = False) -> None:
+        self.item = item
+        if not keep:
+            self.transitions = []
+        self.view.set_item(item, keep_position=keep)
+        self.show_state()
+
+    def action_seed(self) -> None:
+        def done(v: str | None) -> None:
+            if v:
+                self.seed = int(v)
+                if self.choice_mode:
+                    self.start_live()
+                else:
+                    self.action_randomize(self.seed)
+
+        self.app.push_screen(AskDialog("Seed for the random walk:", str(self.seed), validate=_int_or_error), done)
+
+    # ---- choice mode -----------------------------------------------------------------
+    def action_choice_mode(self) -> None:
+        if self.choice_mode:
+            self.choice_mode = False
+            self.live = None
+            self.choices = []
+            self.show_choices()
+            self.show_state()
+            return
+        self.start_live()
+
+    def start_live(self) -> None:
+        if self.database is None:
+            self.show_state("no database yet")
+            return
+        try:
+            self.live = graph.LiveWalk(self.database, self.seed)
+        except Exception as exc:
+            self.show_state(f"{type(exc).__name__}: {exc}")
+            return
+        self.choice_mode = True
+        self._play(self.live.item())
+        self._refresh_choices()
+
+    def _refresh_choices(self) -> None:
+        self.choices = self.live.choices(TOP_K) if self.live is not None else []
+        self.show_choices()
+
+    def action_pick(self, index: int) -> None:
+        if not self.choice_mode or self.live is None or index >= len(self.choices):
+            return
+        c = self.choices[index]
+        self.live.take(c)
+        self.transitions.append(f"took {index + 1}: {printable(c.clip)}:{c.frame} ({c.probability:.0%})")
+        self._log()
+        self._play(self.live.item(), keep=True)
+        self._refresh_choices()
+
+    def on_frame_shown(self, message: FrameShown) -> None:
+        message.stop()
+        if not self.choice_mode or self.live is None or self.item is None:
+            return
+        left = self.item.motion.num_frames - 1 - message.frame
+        if left < LOOKAHEAD_SECONDS * self.item.motion.fps:
+            c = self.live.take_default()
+            if c is not None:
+                self.transitions.append(f"auto: {printable(c.clip)}:{c.frame} ({c.probability:.0%})")
+                self._log()
+            self._play(self.live.item(), keep=True)
+            self._refresh_choices()
+
+    # ---- saving -----------------------------------------------------------------------
+    def action_save(self) -> None:
+        if self.item is None:
+            self.show_state("nothing generated yet")
+            return
+        item = self.item
+
+        def done(path: str | None) -> None:
+            if path:
+                import engine
+
+                try:
+                    engine.save_bvh(item.motion, path)
+                except Exception as exc:
+                    self.show_state(f"cannot save: {exc}")
+                    return
+                self.show_state(f"saved {path}")
+                self.app.notify(printable(f"wrote {path}"), title="Saved")
+
+        default = str(Path.cwd() / f"synth_seed{self.seed}.bvh")
+        self.app.push_screen(AskDialog("Save the generated motion as BVH:", default,
+                                       validate=lambda v: "" if v.endswith(".bvh") else "the name must end in .bvh"), done)
+
+    # ---- the session -------------------------------------------------------------------
+    def on_database_ready(self, message: DatabaseReady) -> None:
+        self.show_state()
+        if self.item is None and self.database is not None:
+            self.action_randomize(self.seed)
+
+    def on_progress(self, message: Progress) -> None:
+        if not message.done:
+            self.show_state(f"{message.job}: {message.text} {message.fraction:.0%}")

@@ -1,0 +1,61 @@
+"""The current screen as plain text (stable, for snapshot tests) or as a PNG (for the
+README): cells drawn with Pillow, half-blocks as two exact rectangles."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rich.color import Color
+from textual.strip import Strip
+
+FONT = "/usr/share/fonts/truetype/dejavu/DejaVuSansMono.ttf"
+FONT_BOLD = "/usr/share/fonts/truetype/dejavu/DejaVuSansMono-Bold.ttf"
+
+
+def screen_strips(app) -> list[Strip]:
+    return app.screen._compositor.render_strips()
+
+
+def screen_text(app) -> str:
+    """The screen's characters, one line per row, trailing spaces removed."""
+    return "\n".join("".join(seg.text for seg in strip).rstrip() for strip in screen_strips(app))
+
+
+def _rgb(color: Color | None, default: tuple[int, int, int]) -> tuple[int, int, int]:
+    if color is None or color.is_default:
+        return default
+    t = color.get_truecolor()
+    return (t.red, t.green, t.blue)
+
+
+def save_png(app, path: str | Path, cell: tuple[int, int] = (9, 18)) -> Path:
+    from PIL import Image, ImageDraw, ImageFont
+
+    strips = screen_strips(app)
+    width, height = app.size
+    cw, ch = cell
+    img = Image.new("RGB", (width * cw, height * ch), (0, 0, 0))
+    draw = ImageDraw.Draw(img)
+    font = ImageFont.truetype(FONT, 15)
+    bold = ImageFont.truetype(FONT_BOLD, 15) if Path(FONT_BOLD).exists() else font
+    for y, strip in enumerate(strips):
+        x = 0
+        for seg in strip:
+            style = seg.style
+            fg = _rgb(style.color if style else None, (220, 220, 220))
+            bg = _rgb(style.bgcolor if style else None, (0, 0, 0))
+            if style and style.reverse:
+                fg, bg = bg, fg
+            for char in seg.text:
+                x0, y0 = x * cw, y * ch
+                if char == "▀":
+                    draw.rectangle([x0, y0, x0 + cw - 1, y0 + ch // 2 - 1], fill=fg)
+                    draw.rectangle([x0, y0 + ch // 2, x0 + cw - 1, y0 + ch - 1], fill=bg)
+                else:
+                    draw.rectangle([x0, y0, x0 + cw - 1, y0 + ch - 1], fill=bg)
+                    if char.strip():
+                        draw.text((x0, y0 + 1), char, font=bold if style and style.bold else font, fill=fg)
+                x += 1
+    path = Path(path)
+    img.save(path)
+    return path

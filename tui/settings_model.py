@@ -1,0 +1,90 @@
+"""The database settings form's fields: parse and validate the text a person typed."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+
+@dataclass(frozen=True)
+class Field:
+    name: str
+    label: str
+    default: str
+    parse: Callable[[str], object]
+    help: str = ""
+
+
+def _positive(kind):
+    def parse(text: str):
+        v = kind(text)
+        if v <= 0:
+            raise ValueError("must be > 0")
+        return v
+    return parse
+
+
+def _unit(text: str) -> float:
+    v = float(text)
+    if not 0.0 <= v <= 1.0:
+        raise ValueError("must be between 0 and 1")
+    return v
+
+
+def _non_negative(text: str) -> float:
+    v = float(text)
+    if v < 0:
+        raise ValueError("must be >= 0")
+    return v
+
+
+def _weights(text: str) -> dict[str, float]:
+    """'default' or 'Name=w, Name=w' (joints not named keep weight 1)."""
+    text = text.strip()
+    if text in ("", "default"):
+        return {}
+    out = {}
+    for part in text.split(","):
+        name, eq, w = part.partition("=")
+        if not eq or not name.strip():
+            raise ValueError("write Joint=weight, Joint=weight")
+        weight = float(w)
+        if weight < 0:
+            raise ValueError(f"{name.strip()}: weight must be >= 0")
+        out[name.strip()] = weight
+    return out
+
+
+def _root_option(text: str) -> str:
+    text = text.strip()
+    if text not in ROOT_OPTIONS:
+        raise ValueError("one of " + ", ".join(ROOT_OPTIONS))
+    return text
+
+
+ROOT_OPTIONS = ("ignore", "height", "full")
+
+FIELDS = (
+    Field("fps", "frame rate (fps)", "30", _positive(float), "frames per second the database is resampled to"),
+    Field("sigma", "sigma", "1.0", _positive(float), "scale of the transition probability exp(-D/sigma)"),
+    Field("threshold", "threshold", "0.5", _non_negative, "largest distance kept as a transition"),
+    Field("nu", "velocity weight nu", "1.0", _non_negative, "weight of joint velocities against positions"),
+    Field("blend_window", "blend window (frames)", "10", _positive(int), "frames blended across a transition"),
+    Field("joint_weights", "joint weights", "default", _weights, "default, or Joint=weight, ..."),
+    Field("root_position", "root position", "ignore", _root_option, "ignore / height / full: how the root counts"),
+)
+
+
+def defaults() -> dict[str, str]:
+    return {f.name: f.default for f in FIELDS}
+
+
+def parse_settings(texts: dict[str, str]) -> tuple[dict[str, object], dict[str, str]]:
+    """(values, errors by field name). Values hold only fields that parsed."""
+    values, errors = {}, {}
+    for f in FIELDS:
+        try:
+            values[f.name] = f.parse(texts.get(f.name, f.default))
+        except (ValueError, TypeError) as exc:
+            errors[f.name] = str(exc)
+    return values, errors

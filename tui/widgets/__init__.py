@@ -1,0 +1,1 @@
+"""Widgets of the TUI: viewport, timeline, clip table, root-path mini map."""

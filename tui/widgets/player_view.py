@@ -1,0 +1,214 @@
+"""A player view: viewport + timeline + status line, its Playback and Camera. The
+Player and Synthesis screens each hold one. Time comes from the injected clock."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from rich.text import Text
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import Vertical
+from textual.widgets import Static
+
+from ..camera import Camera
+from ..clock import Clock
+from ..messages import FrameShown, PlayItem
+from ..playback import Playback
+from ..render_thread import RenderRequest, RenderThread
+from .timeline import Timeline
+from .viewport import Viewport
+from avatar.text import printable
+
+TICK = 1 / 30
+
+
+class PlayerView(Vertical, can_focus=True):
+    DEFAULT_CSS = """
+    PlayerView { height: 1fr; }
+    PlayerView > #status { height: 1; color: $text-muted; }
+    PlayerView:focus > Viewport { border: none; }
+    """
+    BINDINGS = [
+        Binding("space", "toggle", "Play/Pause"),
+        Binding("x", "stop", "Stop", show=False),
+        Binding("l", "loop", "Loop", show=False),
+        Binding("comma", "step(-1)", "Step back", show=False),
+        Binding("full_stop", "step(1)", "Step", show=False),
+        Binding("left_square_bracket", "speed(-1)", "Slower", show=False),
+        Binding("right_square_bracket", "speed(1)", "Faster", show=False),
+        Binding("home", "seek_fraction(0)", "Start", show=False),
+        Binding("end", "seek_fraction(1)", "End", show=False),
+        Binding("pageup", "jump(-1)", "Back 10%", show=False),
+        Binding("pagedown", "jump(1)", "On 10%", show=False),
+        Binding("left", "orbit(-15, 0)", "Orbit", show=False),
+        Binding("right", "orbit(15, 0)", "Orbit", show=False),
+        Binding("up", "orbit(0, 10)", "Tilt", show=False),
+        Binding("down", "orbit(0, -10)", "Tilt", show=False),
+        Binding("plus,equals_sign", "zoom(1.25)", "Zoom in", show=False),
+        Binding("minus", "zoom(0.8)", "Zoom out", show=False),
+        Binding("shift+left", "pan(-0.1, 0)", "Pan", show=False),
+        Binding("shift+right", "pan(0.1, 0)", "Pan", show=False),
+        Binding("shift+up", "pan(0, 0.1)", "Pan", show=False),
+        Binding("shift+down", "pan(0, -0.1)", "Pan", show=False),
+        Binding("c", "tracking", "Track", show=False),
+        Binding("r", "reset_camera", "Reset camera", show=False),
+    ]
+
+    def __init__(self, render: RenderThread, clock: Clock, graphics: str = "halfblock", **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.render_thread = render
+        self.clock = clock
+        self.graphics = graphics
+        self.item: PlayItem | None = None
+        self.playback: Playback | None = None
+        self.camera = Camera()
+        self._positions: np.ndarray | None = None
+        self._height = 1.0
+        self._still_centre = np.zeros(3)
+        self._last_time: float | None = None
+        self._serial = 0
+        self._shown_frame = -1
+
+    def compose(self) -> ComposeResult:
+        yield Viewport(self.graphics, id="viewport")
+        yield Timeline(id="timeline")
+        yield Static(id="status")
+
+    def on_mount(self) -> None:
+        self._last_time = self.clock()
+        self.set_interval(TICK, self.tick)
+
+    # ---- attributes down --------------------------------------------------------
+    def set_item(self, item: PlayItem, keep_position: bool = False) -> None:
+        motion = item.motion
+        self.item = item
+        self._positions = motion.positions()
+        h = float(self._positions[:, :, 1].max() - self._positions[:, :, 1].min()) if motion.num_frames else 1.0
+        self._height = max(h, 0.5 * float(motion.size), 1e-6)
+        root = self._positions[:, 0]
+        self._still_centre = np.array([root[:, 0].mean(), self._positions[:, :, 1].mean(), root[:, 2].mean()])
+        if keep_position and self.playback is not None:
+            self.playback.extend(motion.num_frames)
+            self.playback.fps = motion.fps
+        else:
+            self.playback = Playback(motion.num_frames, motion.fps)
+        self._last_time = self.clock()
+        marks = tuple(s.start for s in item.segments[1:])
+        self.query_one(Timeline).set_state(self.playback.index, self.playback.num_frames, marks)
+        self._shown_frame = -1
+        self.show_frame()
+
+    @property
+    def frame(self) -> int:
+        return self.playback.index if self.playback else 0
+
+    # ---- time -------------------------------------------------------------------
+    def tick(self) -> None:
+        now = self.clock()
+        dt = 0.0 if self._last_time is None else now - self._last_time
+        self._last_time = now
+        if self.playback is None:
+            return
+        if self.playback.advance(dt):
+            self.show_frame()
+        elif self._shown_frame != self.playback.index:
+            self.show_frame()
+
+    def show_frame(self) -> None:
+        pb, item = self.playback, self.item
+        if pb is None or item is None or self._positions is None:
+            return
+        f = pb.index
+        self._shown_frame = f
+        viewport = self.query_one(Viewport)
+        pos = self._positions[f]
+        if self.camera.tracking:
+            centre = np.array([pos[0, 0], self._still_centre[1], pos[0, 2]])
+        else:
+            centre = self._still_centre
+        w, h = viewport.pixel_size()
+        self._serial += 1
+        self.render_thread.submit(viewport, RenderRequest(pos, item.motion.parents, centre, self._height, self.camera, w, h, self._serial))
+        self.query_one(Timeline).set_state(f, pb.num_frames)
+        self._update_status()
+        self.post_message(FrameShown(f))
+
+    def _update_status(self) -> None:
+        pb, item = self.playback, self.item
+        if pb is None or item is None:
+            return
+        state = "▶" if pb.playing else "⏸"
+        seg = item.segment_at(pb.index)
+        where = f" {printable(seg.clip)}:{seg.source_frame + pb.index - seg.start}" if seg else ""
+        t = Text()
+        t.append(f"{state} frame {pb.index + 1}/{pb.num_frames}  {pb.index / pb.fps:6.2f}s  x{pb.speed:g}"
+                 f"{'  loop' if pb.loop else ''}  ")
+        t.append(where)
+        t.append(f"  {self.camera.describe()}")
+        self.query_one("#status", Static).update(t)
+
+    def on_timeline_seek(self, message: Timeline.Seek) -> None:
+        if self.playback:
+            self.playback.seek(message.frame)
+            self.show_frame()
+
+    def on_resize(self) -> None:
+        self.call_after_refresh(self.show_frame)
+
+    # ---- actions ----------------------------------------------------------------
+    def action_toggle(self) -> None:
+        if self.playback:
+            self.playback.toggle()
+            self._last_time = self.clock()
+            self._update_status()
+
+    def action_stop(self) -> None:
+        if self.playback:
+            self.playback.stop()
+            self.show_frame()
+
+    def action_loop(self) -> None:
+        if self.playback:
+            self.playback.loop = not self.playback.loop
+            self._update_status()
+
+    def action_step(self, frames: int) -> None:
+        if self.playback:
+            self.playback.step(frames)
+            self.show_frame()
+
+    def action_speed(self, direction: int) -> None:
+        if self.playback:
+            self.playback.faster(direction)
+            self._update_status()
+
+    def action_seek_fraction(self, fraction: float) -> None:
+        if self.playback:
+            self.playback.seek(fraction * (self.playback.num_frames - 1))
+            self.show_frame()
+
+    def action_jump(self, direction: int) -> None:
+        if self.playback:
+            self.playback.seek(self.playback.index + direction * max(1, self.playback.num_frames // 10))
+            self.show_frame()
+
+    def _camera(self, camera: Camera) -> None:
+        self.camera = camera
+        self.show_frame()
+
+    def action_orbit(self, yaw: float, pitch: float) -> None:
+        self._camera(self.camera.orbit(math.radians(yaw), math.radians(pitch)))
+
+    def action_zoom(self, factor: float) -> None:
+        self._camera(self.camera.zoomed(factor))
+
+    def action_pan(self, dx: float, dy: float) -> None:
+        self._camera(self.camera.panned(dx, dy))
+
+    def action_tracking(self) -> None:
+        self._camera(self.camera.toggled_tracking())
+
+    def action_reset_camera(self) -> None:
+        self._camera(Camera())

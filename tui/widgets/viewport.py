@@ -1,0 +1,103 @@
+"""The viewport: shows the frames the render thread draws. Half-block cells by default
+(our own encoder), or sixel / kitty graphics through textual-image."""
+
+from __future__ import annotations
+
+import numpy as np
+from textual.app import ComposeResult
+from textual.geometry import Size
+from textual.strip import Strip
+from textual.widget import Widget
+
+from ..messages import FrameReady
+from .halfblock import strips_from_image
+
+GRAPHICS = ("auto", "sixel", "kitty", "halfblock")
+
+
+def resolve_graphics(choice: str) -> str:
+    """'auto' asks textual-image what the terminal does (detected when it was imported)."""
+    if choice != "auto":
+        return choice
+    try:
+        from textual_image import renderable
+
+        name = renderable.Image.__module__.rsplit(".", 1)[-1]
+        return {"sixel": "sixel", "tgp": "kitty"}.get(name, "halfblock")
+    except Exception:
+        return "halfblock"
+
+
+class Viewport(Widget):
+    """Attributes down: `graphics`; the parent asks the render thread for frames and
+    they arrive here as FrameReady messages."""
+
+    DEFAULT_CSS = """
+    Viewport { width: 1fr; height: 1fr; min-height: 6; }
+    """
+    MAX_PIXELS = (480, 360)  # graphics modes: cap the pixel size so encoding stays cheap
+
+    def __init__(self, graphics: str = "halfblock", **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.graphics = graphics if graphics in ("sixel", "kitty") else "halfblock"
+        self.image: np.ndarray | None = None
+        self.serial = 0
+        self.frames_shown = 0
+        self._strips: list[Strip] | None = None
+        self._picture = None
+
+    def compose(self) -> ComposeResult:
+        if self.graphics == "sixel":
+            from textual_image.widget import SixelImage
+
+            self._picture = SixelImage()
+        elif self.graphics == "kitty":
+            from textual_image.widget import TGPImage
+
+            self._picture = TGPImage()
+        if self._picture is not None:
+            self._picture.styles.width = "1fr"
+            self._picture.styles.height = "1fr"
+            yield self._picture
+
+    def pixel_size(self) -> tuple[int, int]:
+        """The image size to ask the renderer for."""
+        w, h = max(2, self.size.width), max(1, self.size.height)
+        if self.graphics == "halfblock":
+            return w, 2 * h
+        try:
+            from textual_image._terminal import get_cell_size
+
+            cell = get_cell_size()
+            pw, ph = w * cell.width, h * cell.height
+        except Exception:
+            pw, ph = w * 8, h * 16
+        scale = min(1.0, self.MAX_PIXELS[0] / pw, self.MAX_PIXELS[1] / ph)
+        return max(2, int(pw * scale)), max(2, int(ph * scale))
+
+    def on_frame_ready(self, message: FrameReady) -> None:
+        message.stop()
+        self.show(message.image)
+
+    def show(self, image: np.ndarray) -> None:
+        self.image = image
+        self.frames_shown += 1
+        if self._picture is not None:
+            from PIL import Image
+
+            self._picture.image = Image.fromarray(image)
+            return
+        self._strips = None
+        self.refresh()
+
+    def get_content_height(self, container: Size, viewport: Size, width: int) -> int:
+        return container.height
+
+    def render_line(self, y: int) -> Strip:
+        if self.image is None:
+            return Strip.blank(self.size.width)
+        if self._strips is None:
+            self._strips = strips_from_image(self.image)
+        if y < len(self._strips):
+            return self._strips[y].crop_extend(0, self.size.width, None)
+        return Strip.blank(self.size.width)
