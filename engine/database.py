@@ -1,0 +1,450 @@
+"""Motion databases: clips on one skeleton at one frame rate, and the transitions between them.
+
+A database is a few arrays (see `Database`) plus its settings. It is created from a base
+motion, grows by `add_clips` (only pairs that touch the new frames are computed: sigma is
+fixed when the database is created, so an incremental add gives exactly what a full build
+of the same clips with that sigma gives), and is saved as `.avdb`: a zip of .npy arrays
+written and read with allow_pickle=False, plus a JSON metadata entry carrying the format
+version, the settings, and a SHA-256 of every array. `load_database` checks all of it and
+raises DatabaseError for a truncated, tampered, foreign or inconsistent file; nothing in a
+file is ever executed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import io
+import json
+import os
+import zipfile
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from . import cleanup, contacts, features, motion_graph, quat
+from .motion import Motion
+
+FORMAT = "avatar-motion-database"
+VERSION = 1
+
+
+class DatabaseError(ValueError):
+    """A database file or request that cannot be used: `path` and a human `message`."""
+
+    def __init__(self, path, message: str):
+        self.path = None if path is None else str(path)
+        self.message = message
+        super().__init__(f"{self.path}: {message}" if self.path else message)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """How a database measures and prunes. Lengths of time are seconds.
+
+    sigma: 0 means sigma_factor x the mean distance of the base motion (then fixed).
+    threshold: keep jumps with P = exp(-D / sigma) above it.
+    weights: per-joint weight overrides, by file or canonical name (Lee's defaults otherwise).
+    prune: "scc" (largest strongly connected component) or "future_cost" (Schoedl et al.)."""
+
+    fps: float = 30.0
+    sigma_factor: float = 0.1
+    sigma: float = 0.0
+    threshold: float = 0.3
+    nu: float = 0.1
+    root_weight: float = 0.0
+    weights: tuple[tuple[str, float], ...] = ()
+    min_jump: float = 0.2
+    max_per_frame: int = 0
+    prune: str = "scc"
+    contact_height: float = 0.12
+    contact_speed: float = 0.7
+    blend_time: float = 1.0 / 3.0
+    clean: bool = True
+
+    def __post_init__(self):
+        object.__setattr__(self, "weights", tuple((str(k), float(v)) for k, v in dict(self.weights).items()))
+        if not (self.fps > 0 and np.isfinite(self.fps)):
+            raise ValueError("fps must be positive")
+        if not (0.0 <= self.threshold < 1.0):
+            raise ValueError("threshold must be in [0, 1)")
+        if self.sigma < 0 or self.sigma_factor <= 0:
+            raise ValueError("sigma must be >= 0 and sigma_factor > 0")
+        if self.prune not in ("scc", "future_cost"):
+            raise ValueError("prune must be 'scc' or 'future_cost'")
+
+    @property
+    def min_jump_frames(self) -> int:
+        return max(1, int(round(self.min_jump * self.fps)))
+
+    def to_json(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["weights"] = dict(self.weights)
+        return d
+
+    @staticmethod
+    def from_json(d: dict) -> "Settings":
+        names = {f.name for f in dataclasses.fields(Settings)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"unknown settings {sorted(unknown)}")
+        d = dict(d)
+        d["weights"] = tuple(dict(d.get("weights", {})).items())
+        return Settings(**d)
+
+
+@dataclass(frozen=True, eq=False)
+class Database:
+    """Clips and transitions. Frames are numbered database-wide; clip c is frames
+    starts[c] .. starts[c+1]-1 (its source: clip_names[c], frames clip_ranges[c] of the file
+    at its own rate, before resampling).
+
+    rotations (F, J, 4) local joint rotations; root (F, 3) world root position (metres once
+    converted); contacts (F, 2) bool, left and right foot; weights (J,) joint weights in use;
+    cand_src / cand_dst / cand_dist: jumps after the threshold, local-maxima, nearby and
+    contact rules (engine.motion_graph); counts: transitions left after each rule.
+    `graph` (derived) applies the top_k and dead-end rules and lists successors per frame."""
+
+    settings: Settings
+    names: tuple[str, ...]
+    parents: np.ndarray
+    offsets: np.ndarray
+    end_parents: np.ndarray
+    end_offsets: np.ndarray
+    orders: tuple[str, ...]
+    clip_names: tuple[str, ...]
+    clip_ranges: np.ndarray  # (C, 2) int64
+    starts: np.ndarray  # (C+1,) int64
+    rotations: np.ndarray
+    root: np.ndarray
+    contacts: np.ndarray
+    weights: np.ndarray
+    cand_src: np.ndarray
+    cand_dst: np.ndarray
+    cand_dist: np.ndarray
+    counts: dict = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+
+    # ---- sizes and derived arrays ----------------------------------------------------------
+    @property
+    def num_frames(self) -> int:
+        return int(self.rotations.shape[0])
+
+    @property
+    def num_clips(self) -> int:
+        return len(self.clip_names)
+
+    @property
+    def frame_time(self) -> float:
+        return 1.0 / self.settings.fps
+
+    @property
+    def sigma(self) -> float:
+        return self.settings.sigma
+
+    @cached_property
+    def clip_of_frame(self) -> np.ndarray:
+        return features.clip_ids(self.starts)
+
+    @cached_property
+    def features(self) -> np.ndarray:
+        return _features(self.rotations, self.root, self.starts, self.settings, self.weights)
+
+    @cached_property
+    def graph(self) -> motion_graph.Graph:
+        s = self.settings
+        cand = motion_graph.Candidates(self.cand_src, self.cand_dst, self.cand_dist, self.counts)
+        return motion_graph.finalize_graph(self.num_frames, self.starts, cand, s.sigma, s.max_per_frame, s.prune)
+
+    @cached_property
+    def facing(self) -> np.ndarray:
+        """(F,) heading of the root about +Y, radians (atan2 of the forward x, z)."""
+        return quat.yaw(self.rotations[:, 0])
+
+    @cached_property
+    def root_velocity(self) -> np.ndarray:
+        """(F, 4): root velocity in the frame's own heading frame (x, y, z, per second) and
+        yaw rate (rad/s): the motion a steering controller chooses between."""
+        r = features.root_features(self.rotations, self.root, self.starts, self.frame_time)
+        vel = np.zeros((self.num_frames, 3))
+        for c in range(self.num_clips):
+            a, b = int(self.starts[c]), int(self.starts[c + 1])
+            if b - a >= 2:
+                vel[a:b] = np.gradient(self.root[a:b], self.frame_time, axis=0)
+        local = quat.rotate(quat.from_yaw(-self.facing), vel)
+        return np.concatenate((local, r[:, 3:4]), axis=1)
+
+    def stage_counts(self) -> dict:
+        """Transitions left after each pruning rule, in order (motion_graph.STAGES)."""
+        out = {k: int(v) for k, v in self.counts.items()}
+        out.update(self.graph.counts)
+        return out
+
+    def skeleton_motion(self, rotations: np.ndarray, root: np.ndarray) -> Motion:
+        """A Motion on this database's skeleton (BVH channels: root 6, others 3)."""
+        ch = tuple(
+            (("Xposition", "Yposition", "Zposition") if j == 0 else ()) + tuple(a + "rotation" for a in (self.orders[j] or "ZXY"))
+            for j in range(len(self.names))
+        )
+        return Motion(self.names, self.parents, self.offsets, ch, rotations, root, self.frame_time, self.end_parents, self.end_offsets)
+
+
+def _features(rotations, root, starts, s: Settings, weights) -> np.ndarray:
+    return features.frame_features(rotations, root, starts, 1.0 / s.fps, weights, s.nu, s.root_weight)
+
+
+# ---- preparing clips -------------------------------------------------------------------------
+def prepare_clip(motion: Motion, settings: Settings) -> tuple[list[tuple[Motion, tuple[int, int]]], tuple[str, ...]]:
+    """Clean, convert to the maximal skeleton and resample one clip.
+
+    Returns the kept segments [(motion at settings.fps, (start, stop) source frames)] and
+    the names of joints found to flip. Outlier frames (e.g. a synthetic T-pose) are cut out;
+    the clip is split around interior ones."""
+    import engine
+
+    m = motion
+    to_maximal = getattr(engine, "to_maximal", None)
+    if to_maximal is not None:
+        m = to_maximal(m)
+    flips: tuple[str, ...] = ()
+    segments = [(0, m.num_frames)]
+    if settings.clean:
+        c = cleanup.clean_clip(m.rotations)
+        flips = tuple(m.names[j] for j in c.flipping_joints)
+        segments = list(c.segments)
+    out = []
+    for a, b in segments:
+        seg = _resample(m.slice(a, b), settings.fps)
+        if seg.num_frames >= 2:
+            out.append((seg, (a, b)))
+    return out, flips
+
+
+def _resample(m: Motion, fps: float) -> Motion:
+    try:
+        from .resample import resample  # engine.resample (the converter's), when it exists
+    except ImportError:
+        resample = _resample_simple
+    if abs(m.fps - fps) < 1e-6 * fps:
+        return m
+    return resample(m, fps)
+
+
+def _resample_simple(m: Motion, fps: float) -> Motion:
+    """Stand-in until engine.resample lands: slerp rotations, lerp root, at times k / fps."""
+    n = max(int(np.floor(m.duration * fps + 1e-6)), 1)
+    t = np.arange(n) / fps / m.frame_time
+    i0 = np.clip(np.floor(t).astype(int), 0, m.num_frames - 1)
+    i1 = np.minimum(i0 + 1, m.num_frames - 1)
+    a = (t - i0)[:, None]
+    q0 = m.rotations[i0]
+    q1 = m.rotations[i1]
+    rot = quat.slerp(q0, q1, np.broadcast_to(a, q0.shape[:2]))
+    root = m.root[i0] * (1 - a) + m.root[i1] * a
+    return m.replace(rotations=rot, root=root, translations=None, frame_time=1.0 / fps)
+
+
+def _clip_contacts(m: Motion, s: Settings) -> np.ndarray:
+    feet = contacts.foot_joints(m.names)
+    leg = contacts.leg_length(m.names, m.parents, m.offsets)
+    c = contacts.foot_contacts(m.positions(), feet, m.frame_time, leg, s.contact_height, s.contact_speed)
+    out = np.zeros((m.num_frames, 2), dtype=bool)
+    out[:, : c.shape[1]] = c
+    return out
+
+
+# ---- create and add --------------------------------------------------------------------------
+def _prepare_all(clips, settings):
+    rows, flips = [], set()
+    for name, motion in clips:
+        segs, f = prepare_clip(motion, settings)
+        flips.update(f)
+        for n, (m, rng) in enumerate(segs):
+            label = name if len(segs) == 1 else f"{name}#{n}"
+            rows.append((label, m, rng))
+    return rows, flips
+
+
+def create_database(base, settings: Settings | None = None, name: str = "base") -> Database:
+    """A database from a base motion (a Motion, or a list of (name, Motion))."""
+    settings = settings or Settings()
+    clips = [(name, base)] if isinstance(base, Motion) else list(base)
+    rows, flips = _prepare_all(clips, settings)
+    if not rows:
+        raise DatabaseError(None, "the base motion has no usable frames")
+    m0 = rows[0][1]
+    weights = features.joint_weights(m0.names, dict(settings.weights))
+    weights[[m0.names.index(n) for n in flips if n in m0.names]] = 0.0
+    empty = Database(
+        settings, m0.names, m0.parents, m0.offsets, m0.end_parents, m0.end_offsets, m0.rotation_orders,
+        (), np.zeros((0, 2), np.int64), np.zeros(1, np.int64), np.zeros((0, len(m0.names), 4)), np.zeros((0, 3)),
+        np.zeros((0, 2), bool), weights, np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0, np.float32),
+        {k: 0 for k in motion_graph.STAGES[:5]}, tuple(f"joint {n} flips: weight 0" for n in sorted(flips)),
+    )
+    if settings.sigma == 0:
+        rot, root, starts = _stack(empty, rows)
+        X = _features(rot, root, starts, settings, weights)
+        sigma = settings.sigma_factor * motion_graph.mean_distance(X, starts)
+        if not sigma > 0:
+            raise DatabaseError(None, "the base motion does not move: its mean frame distance is 0")
+        empty = dataclasses.replace(empty, settings=dataclasses.replace(settings, sigma=float(sigma)))
+    return _append(empty, rows, set())
+
+
+def add_clips(db: Database, clips) -> Database:
+    """A new database with more clips: [(name, Motion)]. Only new pairs are computed."""
+    rows, flips = _prepare_all(list(clips), db.settings)
+    for label, m, _ in rows:
+        if tuple(m.names) != db.names or not np.array_equal(m.parents, db.parents):
+            raise DatabaseError(None, f"{label}: its skeleton differs from the database's ({len(m.names)} joints vs {len(db.names)})")
+    return _append(db, rows, flips)
+
+
+def _stack(db, rows):
+    rot = np.concatenate([db.rotations] + [m.rotations for _, m, _ in rows])
+    root = np.concatenate([db.root] + [m.root for _, m, _ in rows])
+    lengths = [db.num_frames] + [m.num_frames for _, m, _ in rows]
+    starts = np.concatenate((db.starts, db.num_frames + np.cumsum([m.num_frames for _, m, _ in rows], dtype=np.int64)))
+    assert starts[-1] == sum(lengths)
+    return rot, root, starts
+
+
+def _append(db: Database, rows, flips) -> Database:
+    s = db.settings
+    if not rows:
+        return db
+    rot, root, starts = _stack(db, rows)
+    cont = np.concatenate([db.contacts] + [_clip_contacts(m, s) for _, m, _ in rows])
+    new_feat = _features(rot[db.num_frames:], root[db.num_frames:], starts[db.num_clips:] - db.num_frames, s, db.weights)
+    X = np.concatenate((db.features, new_feat)) if db.num_frames else new_feat
+    cand = motion_graph.build_candidates(
+        X, starts, contacts.contact_state(cont), s.sigma, s.threshold, s.min_jump_frames, new_from=db.num_frames
+    )
+    src = np.concatenate((db.cand_src, cand.src))
+    dst = np.concatenate((db.cand_dst, cand.dst))
+    dist = np.concatenate((db.cand_dist, cand.dist))
+    order = np.lexsort((dist, src))
+    counts = {k: int(db.counts.get(k, 0)) + int(cand.counts[k]) for k in cand.counts}
+    warns = list(db.warnings)
+    for n in sorted(flips):
+        if n in db.names and db.weights[db.names.index(n)] > 0:
+            warns.append(f"joint {n} flips in an added clip but keeps weight {db.weights[db.names.index(n)]:g}")
+    new = dataclasses.replace(
+        db,
+        clip_names=db.clip_names + tuple(label for label, _, _ in rows),
+        clip_ranges=np.concatenate((db.clip_ranges, np.array([rng for _, _, rng in rows], np.int64).reshape(-1, 2))),
+        starts=starts, rotations=rot, root=root, contacts=cont,
+        cand_src=src[order].astype(np.int32), cand_dst=dst[order].astype(np.int32), cand_dist=dist[order].astype(np.float32),
+        counts=counts, warnings=tuple(warns),
+    )
+    new.__dict__["features"] = X  # cached_property: already computed
+    return new
+
+
+# ---- files ------------------------------------------------------------------------------------
+_ARRAYS = {  # name -> (dtype, ndim)
+    "parents": ("int64", 1), "offsets": ("float64", 2), "end_parents": ("int64", 1), "end_offsets": ("float64", 2),
+    "clip_ranges": ("int64", 2), "starts": ("int64", 1), "rotations": ("float64", 3), "root": ("float64", 2),
+    "contacts": ("bool", 2), "weights": ("float64", 1), "cand_src": ("int32", 1), "cand_dst": ("int32", 1),
+    "cand_dist": ("float32", 1),
+}
+
+
+def _digest(a: np.ndarray) -> str:
+    h = hashlib.sha256(f"{a.dtype.str}{a.shape}".encode())
+    h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def _meta_digest(meta: dict) -> str:
+    body = {k: v for k, v in meta.items() if k != "checksum"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def save_database(db: Database, path) -> None:
+    """Write db to path (atomically: a temporary file, then a rename)."""
+    arrays = {k: np.ascontiguousarray(np.asarray(getattr(db, k), dtype=dt)) for k, (dt, _) in _ARRAYS.items()}
+    meta = {
+        "format": FORMAT, "version": VERSION, "settings": db.settings.to_json(),
+        "names": list(db.names), "orders": list(db.orders), "clip_names": list(db.clip_names),
+        "counts": {k: int(v) for k, v in db.counts.items()}, "warnings": list(db.warnings),
+        "arrays": {k: {"dtype": a.dtype.str, "shape": list(a.shape), "sha256": _digest(a)} for k, a in arrays.items()},
+    }
+    meta["checksum"] = _meta_digest(meta)
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    path = os.fspath(path)
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+    os.replace(tmp, path)
+
+
+def load_database(path) -> Database:
+    """Read and verify a .avdb file; DatabaseError if it is not exactly what save wrote."""
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError as exc:
+        raise DatabaseError(path, f"cannot read: {exc.strerror or exc}") from None
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            files = set(z.files)
+            if "meta" not in files:
+                raise DatabaseError(path, "not an avatar motion database (no metadata)")
+            meta = json.loads(bytes(z["meta"]).decode("utf-8"))
+            if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+                raise DatabaseError(path, "not an avatar motion database")
+            if meta.get("version") != VERSION:
+                raise DatabaseError(path, f"database format version {meta.get('version')!r}; this avatar reads version {VERSION}")
+            if meta.get("checksum") != _meta_digest(meta):
+                raise DatabaseError(path, "metadata checksum mismatch (the file was modified)")
+            missing = set(_ARRAYS) - files
+            if missing:
+                raise DatabaseError(path, f"missing arrays {sorted(missing)}")
+            arrays = {}
+            for k, (dt, nd) in _ARRAYS.items():
+                a = z[k]
+                info = meta["arrays"][k]
+                if a.dtype != np.dtype(dt) or a.ndim != nd or list(a.shape) != info["shape"]:
+                    raise DatabaseError(path, f"array {k} has the wrong type or shape")
+                if _digest(a) != info["sha256"]:
+                    raise DatabaseError(path, f"array {k} checksum mismatch (the file was modified)")
+                arrays[k] = a
+    except DatabaseError:
+        raise
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
+        raise DatabaseError(path, f"truncated or corrupt database file ({type(exc).__name__}: {exc})") from None
+    try:
+        settings = Settings.from_json(meta["settings"])
+        db = Database(
+            settings, tuple(meta["names"]), arrays["parents"], arrays["offsets"], arrays["end_parents"], arrays["end_offsets"],
+            tuple(meta["orders"]), tuple(meta["clip_names"]), arrays["clip_ranges"], arrays["starts"], arrays["rotations"],
+            arrays["root"], arrays["contacts"], arrays["weights"], arrays["cand_src"], arrays["cand_dst"], arrays["cand_dist"],
+            {str(k): int(v) for k, v in meta["counts"].items()}, tuple(str(w) for w in meta["warnings"]),
+        )
+        _check(db)
+    except DatabaseError:
+        raise
+    except (KeyError, TypeError, ValueError, AssertionError) as exc:
+        raise DatabaseError(path, f"inconsistent database ({exc})") from None
+    return db
+
+
+def _check(db: Database) -> None:
+    F, J = db.rotations.shape[:2]
+    C = len(db.clip_names)
+    ok = (
+        J == len(db.names) == len(db.orders) == len(db.parents) == len(db.offsets) == len(db.weights)
+        and db.root.shape == (F, 3) and db.contacts.shape == (F, 2) and db.clip_ranges.shape == (C, 2)
+        and len(db.starts) == C + 1 and db.starts[0] == 0 and db.starts[-1] == F and np.all(np.diff(db.starts) >= 0)
+        and all(-1 <= p < j for j, p in enumerate(db.parents.tolist())) and db.parents[0] == -1
+        and len(db.cand_src) == len(db.cand_dst) == len(db.cand_dist)
+        and np.all(np.isfinite(db.rotations)) and np.all(np.isfinite(db.root)) and np.all(np.isfinite(db.weights))
+    )
+    if ok and len(db.cand_src):
+        ok = bool(db.cand_src.min() >= 0 and db.cand_dst.min() >= 0 and db.cand_src.max() < F - 1 and db.cand_dst.max() < F)
+    if ok and len(db.end_parents):
+        ok = bool(db.end_parents.min() >= 0 and db.end_parents.max() < J and db.end_offsets.shape == (len(db.end_parents), 3))
+    if not ok:
+        raise ValueError("arrays do not fit together")

@@ -1,0 +1,280 @@
+"""Synthesis: seeded random walks on a database's graph, choices ahead, a frame-by-frame walker.
+
+The walk is Lee et al.'s Markov process: from frame f, go to a successor with probability
+proportional to its weight (engine.motion_graph.Graph: 1 for the natural successor,
+exp(-D / sigma) for a jump). Only frames of the graph (the largest SCC, or frames that can
+reach a cycle in future_cost mode) are ever entered, so a walk never dead-ends; jumps never
+land on the current frame or near it, so no frame is shown twice in a row. `min_dwell`
+(default: the blend window) makes the walk follow the clip for that many frames after a jump
+before it may jump again (0 gives the pure process); a frame whose natural successor is not
+in the graph jumps regardless.
+
+Functions (whole walks, vectorised):
+    random_walk(db, frames, seed, start=None, min_dwell=None) -> (frames,) int64 db frames
+    render_path(db, path, position=None, facing=None) -> Motion (blended, root-aligned)
+    synthesize(db, frames, seed, ...) -> Motion          (random_walk + render_path)
+    choices(db, frame, k=5, horizon=2.0, ...) -> list[Choice]
+Stateful (a live player): Walker(db, seed).step() / .choices() / .request(choice).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import blend, quat
+from .database import Database
+
+
+def _blend_frames(db: Database, blend_time: float | None = None) -> int:
+    t = db.settings.blend_time if blend_time is None else blend_time
+    return max(0, int(round(t * db.settings.fps)))
+
+
+class _Tables:
+    """Python lists of the graph for a tight per-frame loop (cached per database)."""
+
+    def __init__(self, db: Database):
+        g = db.graph
+        self.graph = g
+        w = g.weights.astype(float)
+        indptr = g.indptr
+        row_sum = np.add.reduceat(w, indptr[:-1][np.diff(indptr) > 0]) if len(w) else np.zeros(0)
+        sums = np.zeros(len(indptr) - 1)
+        sums[np.diff(indptr) > 0] = row_sum
+        rows = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))
+        cum = np.cumsum(w) - np.repeat(np.concatenate(([0.0], np.cumsum(w)))[indptr[:-1]], np.diff(indptr))
+        self.cum = (cum / np.maximum(sums[rows], 1e-300)).tolist() if len(w) else []
+        self.indptr = indptr.tolist()
+        self.targets = g.targets.tolist()
+        self.natural = g.natural.tolist()
+        self.alive = np.flatnonzero(g.alive)
+
+
+def _tables(db: Database) -> _Tables:
+    t = db.__dict__.get("_synthesis_tables")
+    if t is None:
+        t = _Tables(db)
+        db.__dict__["_synthesis_tables"] = t
+    return t
+
+
+def _next(T: _Tables, f: int, u: float, may_jump: bool) -> int:
+    """The successor of alive frame f for uniform u; natural when jumps are not allowed."""
+    a, b = T.indptr[f], T.indptr[f + 1]
+    assert b > a, "walked off the graph"
+    if b - a == 1 or (not may_jump and T.natural[a]):
+        return T.targets[a]
+    cum = T.cum  # (when jumps are not allowed but the natural successor is gone: any jump)
+    e = a
+    while e < b - 1 and cum[e] < u:
+        e += 1
+    return T.targets[e]
+
+
+def _start(T: _Tables, rng: np.random.Generator, start: int | None) -> int:
+    if start is None:
+        if len(T.alive) == 0:
+            raise ValueError("the database's graph is empty: no frame can be walked")
+        return int(T.alive[rng.integers(len(T.alive))])
+    if not T.graph.alive[start]:
+        raise ValueError(f"frame {start} is not in the database's graph")
+    return int(start)
+
+
+def random_walk(db: Database, frames: int, seed: int = 0, start: int | None = None, min_dwell: int | None = None) -> np.ndarray:
+    """(frames,) database frames of a seeded random walk (see the module docstring)."""
+    T = _tables(db)
+    rng = np.random.default_rng(seed)
+    dwell = _blend_frames(db) if min_dwell is None else int(min_dwell)
+    f = _start(T, rng, start)
+    us = rng.random(max(frames - 1, 0)).tolist()
+    out = [f]
+    since = dwell
+    for u in us:
+        g = _next(T, f, u, since >= dwell)
+        since = since + 1 if g == f + 1 else 1
+        f = g
+        out.append(f)
+    return np.asarray(out[:frames], dtype=np.int64)
+
+
+def _track(db: Database) -> blend.RootTrack:
+    t = db.__dict__.get("_root_track")
+    if t is None:
+        t = blend.root_track(db.rotations, db.root, db.starts)
+        db.__dict__["_root_track"] = t
+    return t
+
+
+def render_path(db: Database, path, position=None, facing=None, blend_time: float | None = None):
+    """The Motion of a frame path: blended at jumps, root carried on (engine.blend)."""
+    rot, root = blend.render(db.rotations, _track(db), np.asarray(path), _blend_frames(db, blend_time), position, facing)
+    return db.skeleton_motion(rot, root)
+
+
+def synthesize(db: Database, frames: int, seed: int = 0, start: int | None = None, min_dwell: int | None = None):
+    """A Motion of `frames` frames from a seeded random walk."""
+    return render_path(db, random_walk(db, frames, seed, start, min_dwell))
+
+
+def export_bvh(motion, path) -> None:
+    from .bvh import save_bvh
+
+    save_bvh(motion, path)
+
+
+# ---- choices -----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Choice:
+    """A jump reachable ahead: follow the clip for `frames_ahead` frames to `source`, jump to
+    `target`. probability: its share at `source` (its weight over the row's); weight:
+    exp(-D / sigma); reach_probability: that a random walk from now takes exactly this jump
+    first. path: the db frames the output would show (now excluded), root_path (m, 3) world
+    root ground positions (y = 0) and facing (m,) along it."""
+
+    frames_ahead: int
+    source: int
+    target: int
+    distance: float
+    weight: float
+    probability: float
+    reach_probability: float
+    path: np.ndarray
+    root_path: np.ndarray
+    facing: np.ndarray
+
+
+def _natural_chain(T: _Tables, f: int, n: int) -> list[int]:
+    """f and up to n natural successors while they stay in the graph."""
+    out = [f]
+    while len(out) <= n:
+        a = T.indptr[f]
+        if T.indptr[f + 1] == a or not T.natural[a]:
+            break
+        f = T.targets[a]
+        out.append(f)
+    return out
+
+
+def choices(db: Database, frame: int, k: int = 5, horizon: float = 2.0, path_time: float = 2.0, position=None, facing=None) -> list[Choice]:
+    """The k best jumps (by weight) reachable within `horizon` seconds from `frame`, at most
+    one per target clip and half second, each with the root path it would take over the
+    following `path_time` seconds. position/facing: the output's now (default: the db's)."""
+    T = _tables(db)
+    g = T.graph
+    fps = db.settings.fps
+    chain = _natural_chain(T, int(frame), int(round(horizon * fps)))
+    cands = []
+    stay = 1.0
+    for n, a in enumerate(chain):
+        lo, hi = T.indptr[a], T.indptr[a + 1]
+        for e in range(lo, hi):
+            p = T.cum[e] - (T.cum[e - 1] if e > lo else 0.0)
+            if not T.natural[e]:
+                cands.append((g.weights[e], n, a, T.targets[e], p, stay * p))
+        nat_p = T.cum[lo] if hi > lo and T.natural[lo] else 0.0
+        stay *= nat_p
+    cands.sort(key=lambda c: (-c[0], c[1]))
+    seen, out = set(), []
+    track = _track(db)
+    clip = db.clip_of_frame
+    bucket = max(1, int(round(fps / 2)))
+    m = int(round(path_time * fps))
+    for w, n, a, b, p, rp in cands:
+        key = (int(clip[b]), int(b) // bucket)
+        if key in seen:
+            continue
+        seen.add(key)
+        tail = _natural_chain(T, b, m)
+        path = np.asarray(chain[: n + 1] + tail, dtype=np.int64)
+        P, Y = blend.root_path(track, path, position, facing)
+        d = float(-db.sigma * np.log(max(w, 1e-300)))
+        out.append(Choice(n, a, b, d, float(w), float(p), float(rp), path[1:], np.stack((P[1:, 0], np.zeros(len(P) - 1), P[1:, 1]), 1), Y[1:]))
+        if len(out) >= k:
+            break
+    return out
+
+
+# ---- a live walker ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Pose:
+    """One output frame: the db frame shown, local rotations (J, 4), root position (3,)."""
+
+    frame: int
+    rotations: np.ndarray
+    root: np.ndarray
+    jumped: bool
+
+
+class Walker:
+    """A random walk produced one frame at a time, for a live player.
+
+    walker = Walker(db, seed=1); pose = walker.pose(); pose = walker.step()
+    walker.choices(k, horizon) lists jumps ahead; walker.request(choice) makes the walk
+    follow the clip to choice.source and take that jump. Frames equal synthesize()'s for the
+    same seed, start and min_dwell when no request is made."""
+
+    def __init__(self, db: Database, seed: int = 0, start: int | None = None, min_dwell: int | None = None, blend_time: float | None = None):
+        self.db = db
+        self._T = _tables(db)
+        self._track = _track(db)
+        self._rng = np.random.default_rng(seed)
+        self._n = _blend_frames(db, blend_time)
+        self._dwell = self._n if min_dwell is None else int(min_dwell)
+        self.frame = _start(self._T, self._rng, start)
+        self.position = self._track.ground[self.frame].copy()
+        self.facing = float(self._track.yaw[self.frame])
+        J = db.rotations.shape[1]
+        self._off, self._h, self._s = quat.identity(J), 0.0, 10**9
+        self._since = self._dwell
+        self._request: Choice | None = None
+        self.frames_shown = 1
+
+    def pose(self, jumped: bool = False) -> Pose:
+        f = self.frame
+        q = blend.local_pose(self.db.rotations, self._track, f)
+        w = float(blend.smooth_weight(self._s, self._n)) if self._s < self._n else 0.0
+        h = self._track.height[f]
+        if w > 0:
+            q = quat.mul(blend.scale_offset(self._off, w), q)
+            h = h + self._h * w
+        q[0] = quat.mul(quat.from_yaw(self.facing), q[0])
+        return Pose(f, q, np.array([self.position[0], h, self.position[1]]), jumped)
+
+    def step(self) -> Pose:
+        f = self.frame
+        u = float(self._rng.random())
+        r = self._request
+        if r is not None and f == r.source:
+            g = r.target
+            self._request = None
+        elif r is not None:
+            g = _next(self._T, f, u, False)
+            if g != f + 1:  # the clip ran out before the requested jump
+                self._request = None
+        else:
+            g = _next(self._T, f, u, self._since >= self._dwell)
+        jumped = g != f + 1
+        tr = self._track
+        src = f if (not jumped or tr.first[g]) else g - 1
+        self.position = self.position + blend._rot2(np.array(self.facing), tr.step_pos[src])
+        self.facing += float(tr.step_yaw[src])
+        if jumped and self._n > 0:
+            w = float(blend.smooth_weight(self._s + 1, self._n)) if self._s + 1 < self._n else 0.0
+            self._off, self._h = blend.jump_offset(self.db.rotations, tr, self._off, w, f, g, self._h)
+            self._s = 0
+        else:
+            self._s += 1
+        self._since = self._since + 1 if not jumped else 1
+        self.frame = g
+        self.frames_shown += 1
+        return self.pose(jumped)
+
+    def choices(self, k: int = 5, horizon: float = 2.0, path_time: float = 2.0) -> list[Choice]:
+        return choices(self.db, self.frame, k, horizon, path_time, self.position, self.facing)
+
+    def request(self, choice: Choice | None) -> None:
+        """Take `choice` when the walk reaches its source (None cancels a request)."""
+        self._request = choice
