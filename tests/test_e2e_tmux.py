@@ -1,0 +1,65 @@
+"""End to end in tmux: `avatar` on an empty archive (it starts the real daemon), a BVH
+dropped into the folder shows on the archive screen, Enter plays it, and successive
+`tmux capture-pane` screens differ as frames play. Quitting stops the daemon it started."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import pytest
+from conftest import ROOT, SAMPLE_ARCHIVE
+
+TMUX = shutil.which("tmux")
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(TMUX is None, reason="needs tmux")]
+
+
+def tmux(sock, *args, check=True):
+    return subprocess.run([TMUX, "-L", sock, *args], capture_output=True, text=True, check=check)
+
+
+def capture(sock, colours=False):
+    return tmux(sock, "capture-pane", "-p", *(["-e"] if colours else []), "-t", "avatar").stdout
+
+
+def wait_for(predicate, seconds):
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.2)
+    return predicate()
+
+
+def test_avatar_in_tmux_sees_a_dropped_file_and_plays_it(tmp_path):
+    from engine import archive
+
+    root = tmp_path / "archive"
+    root.mkdir()
+    sock = f"avatar-e2e-{os.getpid()}"
+    env = {**os.environ, "COLORTERM": "truecolor", "PYOPENGL_PLATFORM": "egl", "TERM": "xterm-256color"}
+    cmd = f"cd {ROOT} && exec {sys.executable} -m avatar tui {root} --graphics halfblock"
+    tmux(sock, "-f", "/dev/null", "new-session", "-d", "-s", "avatar", "-x", "120", "-y", "34", cmd)
+    try:
+        assert wait_for(lambda: "Archive" in capture(sock), 30), capture(sock)
+        assert wait_for(lambda: archive.daemon_running(root), 30), "the TUI did not start the daemon"
+        (root / "walk").mkdir()
+        shutil.copy(SAMPLE_ARCHIVE / "walk" / "walk_02_01.bvh", root / "walk" / "e2e_walk.part")
+        os.rename(root / "walk" / "e2e_walk.part", root / "walk" / "e2e_walk.bvh")
+        assert wait_for(lambda: "e2e_walk" in capture(sock), 30), capture(sock)
+        tmux(sock, "send-keys", "-t", "avatar", "Enter")
+        assert wait_for(lambda: "frame " in capture(sock) and "Player" in capture(sock), 20), capture(sock)
+        screens = []
+        for _ in range(4):
+            time.sleep(0.4)
+            screens.append(capture(sock, colours=True))
+        assert len(set(screens)) == len(screens), "the picture did not change while playing"
+        assert "▀" in screens[-1]
+        tmux(sock, "send-keys", "-t", "avatar", "q")
+        assert wait_for(lambda: not archive.daemon_running(root), 20), "the daemon the TUI started still runs"
+    finally:
+        tmux(sock, "kill-server", check=False)
