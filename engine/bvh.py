@@ -98,6 +98,12 @@ def _decode(data: bytes | str, path) -> tuple[str, list[str]]:
             raise BvhError(path, None, f"file is {len(data)} bytes; the limit is {MAX_BYTES}")
         if data.startswith(b"\xef\xbb\xbf"):
             data = data[3:]
+        elif data.startswith((b"\xff\xfe", b"\xfe\xff")):  # UTF-16 with its byte-order mark
+            try:
+                data = data.decode("utf-16").encode("utf-8")
+            except UnicodeDecodeError:
+                raise BvhError(path, None, "the file starts like UTF-16 text but is not") from None
+            notes.append("the file is UTF-16 text")
         try:
             text = data.decode("utf-8")
         except UnicodeDecodeError as exc:
@@ -195,17 +201,17 @@ class _Hierarchy:
             self.pending = None
 
     def start_end_site(self, lineno, s, rest):
-        word = rest[:-1].rstrip() if rest.endswith("{") else rest
-        if word.upper() != "SITE":
+        words = rest.split()
+        if not words or words[0].upper() not in ("SITE", "SITE{"):
             raise self.error(lineno, f"expected 'End Site', found {s[:40]!r}")
         if self.pending is not None:
             raise self.error(lineno, "expected '{' before End Site")
         if not self.stack or self.stack[-1][0] != "joint":
             raise self.error(lineno, "End Site outside of a joint")
         self.pending = ["end", self.stack[-1][1], None, lineno]
-        if rest.endswith("{"):
-            self.open_block(self.pending, lineno)
-            self.pending = None
+        more = (["{"] if words[0].upper() == "SITE{" else []) + words[1:]
+        if more:
+            self.tokens(lineno, more)  # "End Site { OFFSET 0 1 0 }" on one line
 
     def tokens(self, lineno: int, toks: list[str]) -> None:
         """Braces, OFFSET and CHANNELS; a line may hold several."""
@@ -213,6 +219,8 @@ class _Hierarchy:
         while k < len(toks):
             t = toks[k]
             tu = t.upper()
+            if self.pending is not None and t != "{":
+                raise self.error(lineno, f"expected '{{' after the line above, found {t[:40]!r}")
             if t == "{":
                 if self.pending is None:
                     raise self.error(lineno, "unbalanced braces: '{' that opens nothing")
@@ -228,8 +236,9 @@ class _Hierarchy:
                 k = self.channels(lineno, toks, k)
             elif not self.joints:
                 raise self.error(lineno, f"expected ROOT, found {t[:40]!r}")
-            elif not self.stack and self.pending is None and _NUMBER.fullmatch(t):
-                raise self.error(lineno, "numbers after the hierarchy: the MOTION line is missing")
+            elif not self.stack:
+                hint = " (is the MOTION line missing?)" if _NUMBER.fullmatch(t) or t.upper().startswith("FRAME") else ""
+                raise self.error(lineno, f"expected MOTION after the hierarchy, found {t[:40]!r}{hint}")
             else:
                 raise self.error(lineno, f"unexpected {t[:40]!r} in the hierarchy")
 
@@ -353,9 +362,12 @@ def _motion_header(rest: str, lineno: int, path) -> tuple[int, int, float, int, 
             want = "Frames:" if "Frames" not in found else "Frame Time:"
             raise BvhError(path, at, f"expected '{want}' after MOTION, found {line.strip()[:40]!r}")
     ftok, fl = found["Frames"]
-    declared = _number(ftok, path, fl, "Frames")
-    if declared != int(declared):
-        raise BvhError(path, fl, f"Frames: expected a whole number, found {ftok[:30]!r}")
+    if ftok.isascii() and ftok.lstrip("+-").isdigit() and len(ftok) < 40:
+        declared = int(ftok)
+    else:
+        declared = _number(ftok, path, fl, "Frames")
+        if declared != int(declared):
+            raise BvhError(path, fl, f"Frames: expected a whole number, found {ftok[:30]!r}")
     ttok, tl = found["Frame Time"]
     frame_time = _number(ttok, path, tl, "Frame Time")
     if not frame_time > 0:
@@ -399,13 +411,14 @@ def _parse(data: bytes | str, path) -> Motion:
     m = _MOTION_LINE.search(text)
     head = text[: len(text) if m is None else m.start()]
     h = _Hierarchy(path)
-    lineno = 0
+    last = 1
     for lineno, raw in enumerate(head.split("\n"), 1):
         s = raw.strip()
         if s:
             h.feed(lineno, s)
+            last = lineno
     if m is None:
-        h.finish(lineno, at_motion=False)
+        h.finish(last, at_motion=False)
     mline = head.count("\n") + 1
     h.finish(mline, at_motion=True)
     if m.group().strip().upper() != "MOTION":
@@ -604,7 +617,7 @@ def format_bvh(motion: Motion, orders: list[str] | None = None) -> str:
         ends_of.setdefault(p, []).append(off)
     trans0 = motion.local_translations()[0]
     out = ["HIERARCHY"]
-    f = lambda v: " ".join("%.9g" % x for x in v)  # noqa: E731
+    f = lambda v: " ".join("%.10g" % x for x in v)  # noqa: E731
 
     # iterative depth-first walk; End Sites after a joint's children
     stack: list = [("open", 0, 0)]
@@ -634,7 +647,7 @@ def format_bvh(motion: Motion, orders: list[str] | None = None) -> str:
     values = motion_channel_values(motion, layout)
     start = np.cumsum([0] + [len(ch) for ch in layout])
     values = values[:, [c for j in file_order for c in range(start[j], start[j + 1])]]
-    fmt = " ".join(["%.9g"] * values.shape[1])
+    fmt = " ".join(["%.10g"] * values.shape[1])
     return "\n".join(out) + "\n" + "\n".join(fmt % tuple(r) for r in values.tolist()) + "\n"
 
 
