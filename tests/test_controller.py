@@ -128,3 +128,87 @@ def test_transitions_are_blended(db):
     # without blending the same jumps would pop: the database poses differ by more
     unblended = np.degrees(quat.angle_between(raw[run.frames[jumps] - 0], db.rotations[run.frames[jumps - 1]][:, body])).max(axis=1)
     assert unblended.max() > step[jumps - 1].max()
+
+
+# ---- the TUI's steering screen, on the injected clock ------------------------------------
+
+def test_steering_map_draws_desired_and_actual_heading():
+    from tui.screens.steering import ACTUAL_C, DESIRED_C, PATH_C, draw_steering_map
+
+    img, view = draw_steering_map(80, 60, (0.0, 0.0), 10.0, trail=[[0, -2], [0, 0]], path=[[0, 0], [2, 3]],
+                                  position=(0.0, 0.0), heading=0.0, desired=np.radians(90.0))
+    def where(c):
+        return np.argwhere((img == c).all(axis=2))
+    desired, actual = where(DESIRED_C), where(ACTUAL_C)
+    assert len(desired) > 5 and len(actual) > 5 and len(where(PATH_C)) > 5
+    # actual heading 0 points up the map; desired 90 degrees (+X, the avatar's left) points left
+    assert actual[:, 0].mean() < 30 and abs(actual[:, 1].mean() - 40) < 2
+    assert desired[:, 1].mean() < 40 and abs(desired[:, 0].mean() - 30) < 2
+    # pixels and ground points round-trip
+    np.testing.assert_allclose(view.to_world(*[v[0] for v in view.to_pixels([[1.0, 2.0]])]), [1.0, 2.0], atol=0.2)
+
+
+def test_steering_screen_answers_keys_within_a_quarter_second():
+    import asyncio
+
+    from engine.database import Settings, create_database
+    from conftest import SAMPLE_ARCHIVE
+    import engine
+    from tui.app import AvatarApp
+    from tui.clock import ManualClock
+    from tui.screenshot import screen_text
+
+    paths = sorted((SAMPLE_ARCHIVE / "walk").glob("*.bvh")) + sorted((SAMPLE_ARCHIVE / "run").glob("*.bvh"))
+    database = create_database([(p.stem, engine.load_bvh(p)) for p in paths], Settings(fps=30))
+    clock = ManualClock()
+
+    async def run():
+        app = AvatarApp(SAMPLE_ARCHIVE, start_daemon=False, default_database=False, renderer="sketch", clock=clock)
+        async with app.run_test(size=(130, 40)) as pilot:
+            app.session.database = database
+            await pilot.press("g")
+            screen = app.screen
+            assert type(screen).__name__ == "SteeringScreen"
+            for _ in range(200):
+                if screen.controller is not None:
+                    break
+                await pilot.pause(0.05)
+            assert screen.controller is not None, screen.note
+
+            def play(seconds):
+                for _ in range(int(round(seconds * 30))):
+                    clock.advance(1 / 30)
+                    screen.tick()
+
+            play(1.5)
+            before = screen.controller.heading
+            await pilot.press("right")  # 30 degrees to the right
+            assert np.degrees(_wrap(screen.controller.desired_heading - before)) == pytest.approx(-30.0, abs=8.0)
+            play(0.25)
+            assert screen.answer_seconds is not None and screen.answer_seconds <= 0.25
+            assert np.degrees(_wrap(screen.controller.heading - before)) < -5.0
+            await pilot.press("up", "up")
+            assert screen.controller.desired_speed == pytest.approx(1.8)
+            await pilot.press("space")
+            assert screen.controller.desired_speed == 0.0
+            await pilot.pause(0.1)
+            text = screen_text(app)
+            assert "desired" in text and "actual" in text
+            # path mode: a point by keys, one by the mouse, then walk it
+            await pilot.press("p", "up", "up", "enter")
+            assert screen.path_mode and len(screen.path_points) == 2
+            await pilot.click("#steer-map", offset=(10, 4))
+            assert len(screen.path_points) == 3
+            await pilot.press("f")
+            assert screen.following is not None and not screen.path_mode
+            start = screen.controller.path_progress
+            play(2.0)
+            assert screen.controller.path_progress > start + 1.0
+            frames = screen.frames_played
+            assert frames == int(round(3.75 * 30))
+
+    asyncio.run(run())
+
+
+def _wrap(a):
+    return (a + np.pi) % (2 * np.pi) - np.pi
