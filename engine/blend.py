@@ -1,19 +1,22 @@
 """Blended transitions and root alignment, for whole paths and frame by frame.
 
 Root. Each database frame f has a facing (yaw of the root about +Y), a ground position (x, z)
-and a step to f + 1 expressed in its own heading frame (dpos, dyaw). The output keeps its own
-ground position P and facing Y and advances them by the step of the frame being entered:
-a natural step f -> f + 1 uses f's step (so a clip replays exactly); a jump i -> j uses the
-new clip's step into j (j - 1 -> j), or i's own step when j starts its clip. Height and the
+and a step to f + 1 expressed in its own heading frame (step_pos, step_yaw). The output keeps
+its own ground position P and facing Y and, going from a shown frame f to the next, advances
+them by f's step: along a clip that replays the clip exactly; at a jump i -> j the step is
+i's (the pose shown at the jump is still i + 1's, see below) and from then on the new clip's
+steps move the root, relative to where the output is and where it faces. Height and the
 root's tilt (its rotation with the heading removed) come from the frame shown.
 
-Pose. At a jump i -> j the output would have shown i + 1; the blend keeps an offset per joint,
-O = (what the output would show at i + 1) * q_j^-1, applied on the left of the new frames'
-local rotations and faded out with w(s) = 1 - smoothstep(s / n) over n frames (1/3 s by
-default): an ease-in/out slerp from the old motion into the new, continuous in pose and
-rotational velocity, which needs nothing of the old clip beyond i + 1 (so it works at clip
-ends and frame by frame). A new jump inside a blend folds the remaining offset into its own.
-Joint 0's offset acts on its tilt; the root height carries an additive offset the same way.
+Pose: inertialization (Bollo 2016). At a jump i -> j the output would have shown i + 1 and
+moved with the old clip's velocity. An offset per joint (a rotation vector, applied on the
+left of the new frames' local rotations) starts at x0 = log(old_next * q_j^-1) with rate
+v0 = old velocity - new velocity, and decays to zero over n frames (1/3 s by default) along
+the quintic with x(0) = x0, x'(0) = v0, x''(0) = 0, x = x' = x'' = 0 at n. Pose and joint
+velocity stay continuous; the velocity difference is spread over the window. Only frames
+i, i + 1, j, j + 1 are needed, so it works at clip ends and frame by frame. A jump inside a
+blend starts from what the output shows (the old offset included). Joint 0 is blended as its
+tilt; the root height carries an additive offset the same way.
 """
 
 from __future__ import annotations
@@ -71,12 +74,10 @@ def root_track(rotations: np.ndarray, root: np.ndarray, starts: np.ndarray) -> R
     return RootTrack(yaw, ground, root[:, 1].astype(float), heading_free_root(rotations[:, 0]), step_pos, step_yaw, first)
 
 
-def step_sources(path: np.ndarray, first: np.ndarray) -> np.ndarray:
-    """For each output step t (1..n-1), the database frame whose root step moves the root."""
-    path = np.asarray(path, dtype=np.int64)
-    prev, cur = path[:-1], path[1:]
-    natural = cur == prev + 1
-    return np.where(natural, prev, np.where(first[cur], prev, cur - 1))
+def step_sources(path: np.ndarray, first: np.ndarray | None = None) -> np.ndarray:
+    """For each output step t-1 -> t (t = 1..n-1), the database frame whose root step moves
+    the root: always the frame shown at t-1 (see the module docstring)."""
+    return np.asarray(path, dtype=np.int64)[:-1]
 
 
 def root_path(track: RootTrack, path: np.ndarray, position=None, facing=None) -> tuple[np.ndarray, np.ndarray]:
@@ -99,16 +100,36 @@ def root_path(track: RootTrack, path: np.ndarray, position=None, facing=None) ->
     return P, Y
 
 
-def smooth_weight(s: np.ndarray, n: int) -> np.ndarray:
-    """1 - smoothstep(s / n): 1 at the jump, 0 from n frames on."""
-    x = np.clip(np.asarray(s, dtype=float) / max(n, 1), 0.0, 1.0)
-    return 1.0 - x * x * (3.0 - 2.0 * x)
+def quintic(x0: np.ndarray, v0: np.ndarray, s, n: int) -> np.ndarray:
+    """x(s) of the decay with x(0) = x0, x'(0) = v0, x''(0) = 0, reaching 0 (with x', x'')
+    at s = n; 0 from n on. x0, v0 (..., D); s broadcasts against (...)."""
+    T = float(max(n, 1))
+    s = np.clip(np.asarray(s, dtype=float), 0.0, T)[..., None]
+    A = -(6.0 * v0 * T + 12.0 * x0) / (2.0 * T**5)
+    B = (16.0 * v0 * T + 30.0 * x0) / (2.0 * T**4)
+    C = -(12.0 * v0 * T + 20.0 * x0) / (2.0 * T**3)
+    return ((((A * s + B) * s + C) * s) * s + v0) * s + x0
 
 
-def scale_offset(offset: np.ndarray, w) -> np.ndarray:
-    """slerp(identity, offset, w) for offsets (..., 4) and weights broadcasting to (...)."""
-    r = quat.log(offset) * np.asarray(w, dtype=float)[..., None]
-    return quat.exp(r)
+@dataclass(frozen=True)
+class Offset:
+    """An inertialization in progress: rotation vectors x0, v0 (J, 3), height h0, hv0."""
+
+    x0: np.ndarray
+    v0: np.ndarray
+    h0: float
+    hv0: float
+
+    @staticmethod
+    def none(J: int) -> "Offset":
+        return Offset(np.zeros((J, 3)), np.zeros((J, 3)), 0.0, 0.0)
+
+
+def apply_offset(off: Offset, s, n: int, poses: np.ndarray, heights):
+    """Poses (..., J, 4) and heights (...) with the offset at s frames after its jump."""
+    x = quintic(off.x0, off.v0, np.asarray(s, float)[..., None], n)
+    h = quintic(np.array([off.h0]), np.array([off.hv0]), s, n)[..., 0]
+    return quat.mul(quat.exp(x), poses), np.asarray(heights) + h
 
 
 def local_pose(rotations: np.ndarray, track: RootTrack, frame: int) -> np.ndarray:
@@ -118,12 +139,16 @@ def local_pose(rotations: np.ndarray, track: RootTrack, frame: int) -> np.ndarra
     return q
 
 
-def jump_offset(rotations, track, prev_offset, prev_weight, i: int, j: int, height_offset: float):
-    """New (offset (J, 4), height offset) at a jump i -> j (see the module docstring)."""
-    shown_next = quat.mul(scale_offset(prev_offset, prev_weight), local_pose(rotations, track, i + 1))
-    off = quat.canonical(quat.mul(shown_next, quat.conj(local_pose(rotations, track, j))))
-    h = height_offset * prev_weight + track.height[i + 1] - track.height[j]
-    return off, h
+def jump_offset(rotations, track: RootTrack, prev: Offset, s: int, n: int, i: int, j: int) -> Offset:
+    """The offset started by a jump i -> j shown at output time t, where the previous offset
+    began s frames before t (s >= n: it has ended)."""
+    p = lambda f: local_pose(rotations, track, f)  # noqa: E731
+    (old_next, old_prev), (h_next, h_prev) = apply_offset(prev, np.array([s, s - 1]), n, np.stack((p(i + 1), p(i))), track.height[[i + 1, i]])
+    qj, qj1 = p(j), p(j + 1)
+    x0 = quat.log(quat.mul(old_next, quat.conj(qj)))
+    v0 = quat.log(quat.mul(old_next, quat.conj(old_prev))) - quat.log(quat.mul(qj1, quat.conj(qj)))
+    hj, hj1 = track.height[j], track.height[j + 1]
+    return Offset(x0, v0, float(h_next - hj), float((h_next - h_prev) - (hj1 - hj)))
 
 
 def render(rotations: np.ndarray, track: RootTrack, path: np.ndarray, blend_frames: int, position=None, facing=None):
@@ -137,22 +162,26 @@ def render(rotations: np.ndarray, track: RootTrack, path: np.ndarray, blend_fram
     height = track.height[path].copy()
     jumps = np.flatnonzero(path[1:] != path[:-1] + 1) + 1  # output index of each jump's target
     if len(jumps) and blend_frames > 0:
-        offs = np.empty((len(jumps), J, 4))
-        hs = np.empty(len(jumps))
-        off, h, t_prev = quat.identity(J), 0.0, -(10**9)
-        for k, t in enumerate(jumps):
-            w_prev = float(smooth_weight(t - t_prev, blend_frames))
-            off, h = jump_offset(rotations, track, off, w_prev, int(path[t - 1]), int(path[t]), h)
-            offs[k], hs[k], t_prev = off, h, t
+        offs = []
+        off, t_prev = Offset.none(J), -(10**9)
+        for t in jumps:
+            off = jump_offset(rotations, track, off, int(min(t - t_prev, 10**6)), blend_frames, int(path[t - 1]), int(path[t]))
+            offs.append(off)
+            t_prev = t
+        X0 = np.stack([o.x0 for o in offs])
+        V0 = np.stack([o.v0 for o in offs])
+        H0 = np.array([[o.h0] for o in offs])
+        HV0 = np.array([[o.hv0] for o in offs])
         t_all = np.arange(n)
         k_of = np.searchsorted(jumps, t_all, side="right") - 1
         act = np.flatnonzero(k_of >= 0)
         s = t_all[act] - jumps[k_of[act]]
         live = s < blend_frames
         act, s = act[live], s[live]
-        w = smooth_weight(s, blend_frames)
-        q[act] = quat.mul(scale_offset(offs[k_of[act]], w[:, None]), q[act])
-        height[act] += hs[k_of[act]] * w
+        k = k_of[act]
+        x = quintic(X0[k], V0[k], s[:, None], blend_frames)
+        q[act] = quat.mul(quat.exp(x), q[act])
+        height[act] += quintic(H0[k], HV0[k], s, blend_frames)[:, 0]
     q[:, 0] = quat.mul(quat.from_yaw(Y), q[:, 0])
     root = np.stack((P[:, 0], height, P[:, 1]), axis=1)
     return q, root

@@ -448,3 +448,23 @@ def _check(db: Database) -> None:
         ok = bool(db.end_parents.min() >= 0 and db.end_parents.max() < J and db.end_offsets.shape == (len(db.end_parents), 3))
     if not ok:
         raise ValueError("arrays do not fit together")
+
+
+def describe_database(db: Database) -> dict:
+    """Plain figures: clips, frames, transitions (final jumps), stages (rule -> jumps left),
+    scc_frames (frames walks can reach), sigma, settings, per-clip rows."""
+    g = db.graph
+    cid = db.clip_of_frame
+    return {
+        "format": FORMAT, "version": VERSION,
+        "clips": db.num_clips, "frames": db.num_frames, "joints": len(db.names), "fps": db.settings.fps,
+        "transitions": int(len(g.src)),
+        "cross_clip_transitions": int(np.count_nonzero(cid[g.src] != cid[g.dst])) if len(g.src) else 0,
+        "stages": db.stage_counts(), "scc_frames": int(g.alive.sum()), "sigma": db.sigma,
+        "settings": db.settings.to_json(), "warnings": list(db.warnings),
+        "clip_list": [
+            {"name": n, "frames": int(db.starts[c + 1] - db.starts[c]), "source_frames": [int(x) for x in db.clip_ranges[c]],
+             "frames_in_graph": int(g.alive[db.starts[c]: db.starts[c + 1]].sum())}
+            for c, n in enumerate(db.clip_names)
+        ],
+    }

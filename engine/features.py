@@ -32,7 +32,7 @@ from . import quat
 #: "Shoulders" covers both the collar (LeftShoulder) and the shoulder ball joint (LeftArm).
 LEE_WEIGHTS: dict[str, float] = {
     "Hips": 1.0,
-    "Spine": 1.0, "Spine1": 1.0, "Spine2": 1.0,
+    "Spine": 1.0, "Spine1": 1.0, "Spine2": 1.0, "Spine3": 1.0,
     "Neck": 0.0, "Head": 0.0,
     "LeftShoulder": 1.0, "LeftArm": 1.0, "LeftForeArm": 1.0, "LeftHand": 0.0,
     "RightShoulder": 1.0, "RightArm": 1.0, "RightForeArm": 1.0, "RightHand": 0.0,

@@ -226,8 +226,7 @@ class Walker:
         self.frame = _start(self._T, self._rng, start)
         self.position = self._track.ground[self.frame].copy()
         self.facing = float(self._track.yaw[self.frame])
-        J = db.rotations.shape[1]
-        self._off, self._h, self._s = quat.identity(J), 0.0, 10**9
+        self._off, self._s = blend.Offset.none(db.rotations.shape[1]), 10**6
         self._since = self._dwell
         self._request: Choice | None = None
         self.frames_shown = 1
@@ -235,15 +234,14 @@ class Walker:
     def pose(self, jumped: bool = False) -> Pose:
         f = self.frame
         q = blend.local_pose(self.db.rotations, self._track, f)
-        w = float(blend.smooth_weight(self._s, self._n)) if self._s < self._n else 0.0
         h = self._track.height[f]
-        if w > 0:
-            q = quat.mul(blend.scale_offset(self._off, w), q)
-            h = h + self._h * w
+        if self._s < self._n:
+            q, h = blend.apply_offset(self._off, self._s, self._n, q, h)
         q[0] = quat.mul(quat.from_yaw(self.facing), q[0])
-        return Pose(f, q, np.array([self.position[0], h, self.position[1]]), jumped)
+        return Pose(f, q, np.array([self.position[0], float(h), self.position[1]]), jumped)
 
     def step(self) -> Pose:
+        """Advance one frame: the pending request, else a random successor."""
         f = self.frame
         u = float(self._rng.random())
         r = self._request
@@ -258,15 +256,13 @@ class Walker:
             g = _next(self._T, f, u, self._since >= self._dwell)
         jumped = g != f + 1
         tr = self._track
-        src = f if (not jumped or tr.first[g]) else g - 1
-        self.position = self.position + blend._rot2(np.array(self.facing), tr.step_pos[src])
-        self.facing += float(tr.step_yaw[src])
+        self.position = self.position + blend._rot2(np.array(self.facing), tr.step_pos[f])
+        self.facing += float(tr.step_yaw[f])
         if jumped and self._n > 0:
-            w = float(blend.smooth_weight(self._s + 1, self._n)) if self._s + 1 < self._n else 0.0
-            self._off, self._h = blend.jump_offset(self.db.rotations, tr, self._off, w, f, g, self._h)
+            self._off = blend.jump_offset(self.db.rotations, tr, self._off, self._s + 1, self._n, f, g)
             self._s = 0
         else:
-            self._s += 1
+            self._s = min(self._s + 1, 10**6)
         self._since = self._since + 1 if not jumped else 1
         self.frame = g
         self.frames_shown += 1
@@ -278,3 +274,75 @@ class Walker:
     def request(self, choice: Choice | None) -> None:
         """Take `choice` when the walk reaches its source (None cancels a request)."""
         self._request = choice
+
+
+# ---- quality --------------------------------------------------------------------------------
+def angular_velocity_jumps(rotations: np.ndarray, fps: float, joints: np.ndarray) -> np.ndarray:
+    """(F,) change of joint-angle velocity into each frame, rad/s: ||omega_t - omega_{t-1}||
+    over `joints`, omega_t = log(q_{t-1}^-1 q_t) * fps (0 for the first two frames)."""
+    q = np.asarray(rotations, dtype=float)[:, joints]
+    out = np.zeros(len(q))
+    if len(q) < 3:
+        return out
+    w = quat.log(quat.mul(quat.conj(q[:-1]), q[1:])) * fps
+    out[2:] = np.linalg.norm((w[1:] - w[:-1]).reshape(len(w) - 1, -1), axis=1)
+    return out
+
+
+def measure_quality(db: Database, frames: int = 3000, seed: int = 0) -> dict:
+    """Transition smoothness and foot skating, measured on the source clips, on the raw jumps
+    of the graph and on a blended random walk. Velocity jumps are in rad/s per frame over the
+    joints with weight > 0; foot speeds in database units per second (metres once converted)."""
+    from .contacts import foot_joints, foot_skating
+
+    fps = db.settings.fps
+    joints = np.flatnonzero(db.weights > 0)
+    if len(joints) == 0:
+        joints = np.arange(db.rotations.shape[1])
+    starts = db.starts
+    nat = []
+    for c in range(db.num_clips):
+        a, b = int(starts[c]), int(starts[c + 1])
+        nat.append(angular_velocity_jumps(db.rotations[a:b], fps, joints)[2:])
+    nat = np.concatenate(nat) if nat else np.zeros(0)
+    p99 = float(np.percentile(nat, 99)) if len(nat) else 0.0
+    out = {"natural_velocity_jump_p50": float(np.median(nat)) if len(nat) else 0.0, "natural_velocity_jump_p99": p99}
+    g = db.graph
+    first = np.zeros(db.num_frames, bool)
+    first[starts[:-1][starts[:-1] < starts[1:]]] = True
+    ok = ~first[g.src]  # needs frame i - 1 in the clip
+    if ok.any():
+        i, j = g.src[ok], g.dst[ok]
+        seq = np.stack((i - 1, i, j, np.minimum(j + 1, db.num_frames - 1)), axis=1)
+        raw = np.array([angular_velocity_jumps(db.rotations[s], fps, joints)[2:].max() for s in seq[: min(len(seq), 5000)]])
+        # (unblended: the cut between i and j, frames i-1, i, j, j+1)
+        out.update(raw_transition_jump_p50=float(np.median(raw)), raw_transition_jump_p99=float(np.percentile(raw, 99)),
+                   raw_transitions_within_natural_p99=float(np.mean(raw <= p99)))
+    if len(g.src) == 0 or not g.alive.any():
+        return out
+    path = random_walk(db, frames, seed)
+    m = render_path(db, path)
+    jumps = angular_velocity_jumps(m.rotations, fps, joints)
+    at = np.flatnonzero(path[1:] != path[:-1] + 1) + 1
+    at = at[at + 1 < len(path)]
+    n = max(_blend_frames(db), 1)
+    window = np.zeros(len(path), bool)
+    for t in at:
+        window[t: t + n + 1] = True
+    cut = np.maximum(jumps[at], jumps[at + 1])
+    if len(at):
+        out.update(walk_transitions=int(len(at)),
+                   walk_cut_jump_p50=float(np.median(cut)), walk_cut_jump_p99=float(np.percentile(cut, 99)),
+                   walk_cuts_within_natural_p99=float(np.mean(cut <= p99)),
+                   walk_blend_window_jump_p99=float(np.percentile(jumps[window], 99)),
+                   walk_blend_window_within_natural_p99=float(np.mean(jumps[window] <= p99)))
+    feet = foot_joints(db.names)
+    if feet:
+        src = [foot_skating(db.skeleton_motion(db.rotations[a:b], db.root[a:b]).positions(), db.contacts[a:b], feet, 1 / fps)
+               for a, b in zip(starts[:-1], starts[1:]) if b - a > 1]
+        w = np.array([s["contact_fraction"] for s in src])
+        out["source_skating_mean_speed"] = float(np.average([s["mean_speed"] for s in src], weights=np.maximum(w, 1e-9)))
+        walk = foot_skating(m.positions(), db.contacts[path][:, : len(feet)], feet, 1 / fps)
+        out["walk_skating_mean_speed"] = walk["mean_speed"]
+        out["walk_skating_p95_speed"] = walk["p95_speed"]
+    return out

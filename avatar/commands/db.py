@@ -1,0 +1,122 @@
+"""avatar db create DB.avdb --base FILE... | db add DB FILE... | db info DB [--json]"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("db", help="motion databases: create, add clips, info")
+    dsub = p.add_subparsers(dest="db_command", metavar="COMMAND")
+    c = dsub.add_parser("create", help="a new database from a base motion")
+    c.add_argument("db", help="the .avdb file to write")
+    c.add_argument("--base", nargs="+", required=True, metavar="FILE", help="BVH file(s) of the base motion")
+    c.add_argument("--fps", type=float, default=30.0, help="frame rate the clips are resampled to (30)")
+    c.add_argument("--sigma", type=float, default=0.0, help="P = exp(-D / sigma); 0: sigma-factor x mean distance")
+    c.add_argument("--sigma-factor", type=float, default=0.1, help="sigma as a multiple of the mean distance (0.1)")
+    c.add_argument("--threshold", type=float, default=0.3, help="keep jumps with P above this (0.3)")
+    c.add_argument("--nu", type=float, default=0.1, help="weight of joint velocities against joint angles (0.1)")
+    c.add_argument("--root-weight", type=float, default=0.0, help="weight of facing-invariant root motion (0: left out)")
+    c.add_argument("--min-jump", type=float, default=0.2, help="seconds: no jumps this close to the natural successor (0.2)")
+    c.add_argument("--max-per-frame", type=int, default=0, help="keep at most this many jumps per frame (0: all)")
+    c.add_argument("--prune", choices=("scc", "future_cost"), default="scc", help="dead-end rule (scc)")
+    c.add_argument("--weight", action="append", default=[], metavar="JOINT=W", help="joint weight override (repeatable)")
+    c.add_argument("--no-clean", action="store_true", help="keep outlier frames (e.g. a leading T-pose)")
+    c.set_defaults(run=run_create)
+    a = dsub.add_parser("add", help="add clips to a database (only the new distances are computed)")
+    a.add_argument("db")
+    a.add_argument("files", nargs="+", metavar="FILE")
+    a.set_defaults(run=run_add)
+    i = dsub.add_parser("info", help="clips, frames, transitions after each pruning rule, quality")
+    i.add_argument("db")
+    i.add_argument("--json", action="store_true", help="machine-readable output")
+    i.add_argument("--no-quality", action="store_true", help="skip the quality measurements (a random walk)")
+    i.set_defaults(run=run_info)
+    p.set_defaults(run=lambda args: p.print_help() or 2)
+
+
+def _fail(exc) -> int:
+    from avatar.text import printable
+
+    print(f"avatar db: {printable(str(exc))}", file=sys.stderr)
+    return 1
+
+
+def _clips(files):
+    import engine
+
+    return [(str(f), engine.load_bvh(f)) for f in files]
+
+
+def run_create(args) -> int:
+    import engine
+    from engine import database
+
+    try:
+        weights = {}
+        for w in args.weight:
+            name, _, val = w.partition("=")
+            weights[name] = float(val)
+        s = database.Settings(
+            fps=args.fps, sigma=args.sigma, sigma_factor=args.sigma_factor, threshold=args.threshold, nu=args.nu,
+            root_weight=args.root_weight, min_jump=args.min_jump, max_per_frame=args.max_per_frame, prune=args.prune,
+            weights=tuple(weights.items()), clean=not args.no_clean,
+        )
+        db = database.create_database(_clips(args.base), s)
+        database.save_database(db, args.db)
+    except (ValueError, OSError, engine.BvhError) as exc:  # DatabaseError, ConversionError are ValueErrors
+        return _fail(exc)
+    _print_summary(args.db, db)
+    return 0
+
+
+def run_add(args) -> int:
+    import engine
+    from engine import database
+
+    try:
+        db = database.load_database(args.db)
+        db = database.add_clips(db, _clips(args.files))
+        database.save_database(db, args.db)
+    except (ValueError, OSError, engine.BvhError) as exc:
+        return _fail(exc)
+    _print_summary(args.db, db)
+    return 0
+
+
+def _print_summary(path, db) -> None:
+    from avatar.text import printable
+    from engine import database
+
+    d = database.describe_database(db)
+    print(f"{printable(str(path))}: {d['clips']} clips, {d['frames']} frames, {d['transitions']} transitions, {d['scc_frames']} frames in the graph")
+
+
+def run_info(args) -> int:
+    from avatar.text import printable
+    from engine import database, synthesis
+
+    try:
+        db = database.load_database(args.db)
+    except (ValueError, OSError) as exc:
+        return _fail(exc)
+    d = database.describe_database(db)
+    if not args.no_quality:
+        d["quality"] = synthesis.measure_quality(db)
+    if args.json:
+        print(json.dumps(d, indent=1))
+        return 0
+    print(printable(str(args.db)))
+    print(f"  {d['clips']} clips, {d['frames']} frames at {d['fps']:g} fps, {d['joints']} joints, sigma {d['sigma']:.4g}")
+    print(f"  transitions {d['transitions']} ({d['cross_clip_transitions']} between clips); frames in the graph {d['scc_frames']}")
+    print("  transitions left after each rule:")
+    for k, v in d["stages"].items():
+        print(f"    {k:<13} {v}")
+    for c in d["clip_list"]:
+        print(f"  clip {printable(c['name'])}: {c['frames']} frames, {c['frames_in_graph']} in the graph")
+    for w in d["warnings"]:
+        print(f"  warning: {printable(w)}")
+    for k, v in d.get("quality", {}).items():
+        print(f"  {k:<40} {v:.4g}")
+    return 0

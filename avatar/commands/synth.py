@@ -1,0 +1,34 @@
+"""avatar synth DB --frames N --seed S -o OUT.bvh"""
+
+from __future__ import annotations
+
+import sys
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("synth", help="synthesize motion: a seeded random walk on a database, written as BVH")
+    p.add_argument("db", help="a .avdb motion database")
+    p.add_argument("--frames", type=int, default=300, help="frames to synthesize (300)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    p.add_argument("--start", type=int, default=None, help="database frame to start from (default: seeded)")
+    p.add_argument("--min-dwell", type=int, default=None, help="frames to follow a clip after a jump (default: the blend window)")
+    p.add_argument("-o", "--output", required=True, help="the BVH file to write")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from avatar.text import printable
+    from engine import database, synthesis
+
+    try:
+        if args.frames < 1:
+            raise ValueError("--frames must be at least 1")
+        db = database.load_database(args.db)
+        path = synthesis.random_walk(db, args.frames, args.seed, args.start, args.min_dwell)
+        synthesis.export_bvh(synthesis.render_path(db, path), args.output)
+    except (ValueError, OSError) as exc:
+        print(f"avatar synth: {printable(str(exc))}", file=sys.stderr)
+        return 1
+    jumps = int((path[1:] != path[:-1] + 1).sum())
+    print(f"{printable(args.output)}: {len(path)} frames, {jumps} transitions")
+    return 0
