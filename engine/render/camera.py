@@ -168,3 +168,11 @@ def parse_camera(spec: str, base: Camera | None = None) -> Camera:
         else:
             raise ValueError(f"unknown camera setting {part!r} (yaw= pitch= distance= fov= pan=x:y:z target=x:y:z track fixed)")
     return cam
+
+
+def camera_from_spec(spec: str | None, joints: np.ndarray, width: int, height: int) -> Camera:
+    """The `--camera` option: fitted to `joints` (F, J, 3) first, then the spec's settings on top
+    (so an explicit distance= wins over the fit)."""
+    wanted = parse_camera(spec or "")
+    fitted = camera_fit(joints, Camera(track=wanted.track, fov_y=wanted.fov_y, yaw=wanted.yaw, pitch=wanted.pitch), width, height)
+    return parse_camera(spec or "", base=fitted)

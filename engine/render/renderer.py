@@ -25,7 +25,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import configure_opengl, ensure_platform
-from .camera import Camera, camera_for_frame, camera_pose
+from .camera import Camera, camera_centre, camera_for_frame, camera_pose
 from .spec import Skeleton, Style
 
 
@@ -120,6 +120,7 @@ class Renderer:
             scene.set_floor(job.floor)
         cam = camera_for_frame(job.camera, points[: job.skeleton.num_joints])
         scene.set_camera(camera_pose(cam), cam.fov_y, cam.znear, cam.zfar, w / h)
+        scene.place_grid(camera_centre(cam))
         off = self._offscreen
         off.viewport_width, off.viewport_height = w, h
         off._platform.make_current()

@@ -166,6 +166,7 @@ class AvatarScene:
         self._joint_mesh = _baked_mesh(_sphere(style.joint), np.repeat(eye[None], n, 0))
         # draw order: grid, shadows, then the avatar over them
         self._grid_node = None
+        self._grid_at = None
         if style.show_grid:
             c = np.asarray(style.grid, float) / 255.0
             prim = pyrender.Primitive(positions=grid_lines(style, 0.0), mode=pyrender.constants.GLTF.LINES, material=pyrender.MetallicRoughnessMaterial(baseColorFactor=(*c, 1.0)))
@@ -189,10 +190,19 @@ class AvatarScene:
         """Put the ground (grid and shadow) at height `floor`, metres."""
         self.floor = float(floor)
         self._shadow = shadow_projection(self.floor, self.style.light_direction)
-        if self._grid_node is not None:
+        self._grid_at = None
+
+    def place_grid(self, centre) -> None:
+        """Keep the grid under `centre` (3,), snapped to whole grid cells so lines never swim."""
+        if self._grid_node is None:
+            return
+        step = self.style.grid_spacing
+        at = (round(float(centre[0]) / step) * step, self.floor, round(float(centre[2]) / step) * step)
+        if at != self._grid_at:
             pose = np.eye(4)
-            pose[1, 3] = self.floor
+            pose[:3, 3] = at
             self.scene.set_pose(self._grid_node, pose)
+            self._grid_at = at
 
     def instance_poses(self, points: np.ndarray) -> list[tuple[pyrender.Primitive, np.ndarray]]:
         """(primitive, new instance matrices) pairs for one frame's points (N, 3), metres."""

@@ -1,0 +1,211 @@
+"""avatar play IN.bvh [--graphics auto|sixel|kitty|halfblock] [--loop] [--stats FILE]
+
+Plays a file straight in the terminal, without the TUI. The main thread owns the
+renderer and renders the frame the clock says is due; a writer thread encodes and
+writes. Between them is a mailbox of one: if the terminal has not taken the last
+frame yet, the new one replaces the waiting one (dropped), so output never queues
+and the motion keeps its speed. q (or Ctrl-C) quits.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import threading
+import time
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("play", help="play a BVH file in the terminal (no TUI); q quits")
+    p.add_argument("file", help="input .bvh")
+    p.add_argument("--graphics", default="auto", choices=("auto", "sixel", "kitty", "halfblock"))
+    p.add_argument("--loop", action="store_true", help="start again at the end")
+    p.add_argument("--size", default=None, help="sixel/kitty picture WIDTHxHEIGHT in pixels (default 320x240)")
+    p.add_argument("--cells", default=None, help="half-block picture COLUMNSxROWS (default: the terminal, up to 120x45)")
+    p.add_argument("--fps", type=float, default=30.0, help="display rate (default 30, at most the motion's)")
+    p.add_argument("--camera", default="", help="as for avatar render, e.g. yaw=60,fixed")
+    p.add_argument("--seconds", type=float, default=None, help="stop after this long (benchmarks)")
+    p.add_argument("--stats", default=None, help="on exit, write frames shown/dropped as JSON to this file ('-' = stderr)")
+    p.add_argument("--metres-per-unit", type=float, default=None)
+    p.set_defaults(run=run)
+
+
+class FrameWriter:
+    """A thread that encodes and writes frames; `offer` never blocks and drops a stale one."""
+
+    def __init__(self, fd: int, graphics: str, origin=(2, 1)):
+        self.fd, self.graphics, self.origin = fd, graphics, origin
+        self._cond = threading.Condition()
+        self._slot = None
+        self._stop = False
+        self.shown = self.dropped = self.bytes = 0
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="avatar-play-writer", daemon=True)
+        self._thread.start()
+
+    def offer(self, image) -> None:
+        with self._cond:
+            if self._slot is not None:
+                self.dropped += 1
+            self._slot = image
+            self._cond.notify()
+
+    def _run(self) -> None:
+        from engine.render.terminal import encode
+
+        previous = None
+        try:
+            while True:
+                with self._cond:
+                    while self._slot is None and not self._stop:
+                        self._cond.wait()
+                    if self._slot is None:
+                        return
+                    image, self._slot = self._slot, None
+                data = encode(image, self.graphics, self.origin, previous).encode()
+                view = memoryview(data)
+                while view:
+                    n = os.write(self.fd, view)
+                    view = view[n:]
+                previous = image if self.graphics == "halfblock" else None
+                with self._cond:
+                    self.shown += 1
+                    self.bytes += len(data)
+        except BaseException as exc:  # noqa: BLE001 - reported by the main thread
+            self.error = exc
+
+    def close(self, timeout: float = 2.0) -> None:
+        with self._cond:
+            self._stop = True
+            self._cond.notify()
+        self._thread.join(timeout)
+
+
+def _terminal_cells(fd: int) -> tuple[int, int]:
+    try:
+        size = os.get_terminal_size(fd)
+        return size.columns, size.lines
+    except OSError:
+        return 80, 24
+
+
+def _key_pressed(fd: int | None) -> str | None:
+    if fd is None:
+        return None
+    import select
+
+    ready, _, _ = select.select([fd], [], [], 0)
+    if not ready:
+        return None
+    data = os.read(fd, 64)
+    return data.decode(errors="replace") if data else None
+
+
+def run(args) -> int:
+    import engine
+    from avatar.commands.render import parse_size
+    from avatar.text import printable
+    from engine.render.camera import camera_from_spec
+    from engine.render.frames import avatar_frames
+    from engine.render.renderer import Renderer, RenderError, RenderJob
+    from engine.render.terminal import choose_graphics
+
+    motion = engine.load_bvh(args.file)
+    fr = avatar_frames(motion, args.metres_per_unit)
+    out_fd = sys.stdout.fileno()
+    in_fd = sys.stdin.fileno() if sys.stdin and sys.stdin.isatty() else None
+    graphics = choose_graphics(args.graphics)
+    try:
+        if graphics == "halfblock":
+            cols, rows = _terminal_cells(out_fd)
+            cols, rows = parse_size(args.cells) if args.cells else (min(cols, 120), min(rows - 2, 45))
+            size = (max(cols, 4), 2 * max(rows, 2))
+        else:
+            size = parse_size(args.size or "320x240")
+    except ValueError as exc:
+        print(f"avatar play: {exc}", file=sys.stderr)
+        return 2
+    try:
+        cam = camera_from_spec(args.camera, fr.joints, *size)
+        renderer = Renderer(size)
+    except (RenderError, ValueError) as exc:
+        print(f"avatar play: {exc}", file=sys.stderr)
+        return 1
+    fps = max(1.0, min(args.fps, motion.fps))
+    tick = 1.0 / fps
+
+    old_term = None
+    if in_fd is not None:
+        import termios
+        import tty
+
+        old_term = termios.tcgetattr(in_fd)
+        tty.setcbreak(in_fd, termios.TCSANOW)
+    os.write(out_fd, b"\x1b[?1049h\x1b[?25l\x1b[2J\x1b[H")
+    title = f"avatar play: {printable(os.path.basename(args.file))}  {motion.num_frames} frames @ {motion.fps:.4g} fps  [{graphics}]  q quits"
+    os.write(out_fd, title[: _terminal_cells(out_fd)[0]].encode())
+    writer = FrameWriter(out_fd, graphics, origin=(2, 1))
+    rendered = late = 0
+    start = time.monotonic()
+    next_tick = start
+    try:
+        while True:
+            now = time.monotonic()
+            elapsed = now - start
+            if args.seconds is not None and elapsed >= args.seconds:
+                break
+            index = int(elapsed / motion.frame_time)
+            if index >= motion.num_frames:
+                if not args.loop:
+                    break
+                index %= motion.num_frames
+            image = renderer.render(RenderJob(fr.skeleton, fr.points[index], cam, size, floor=fr.floor, tag=index))
+            rendered += 1
+            writer.offer(image)
+            if writer.error is not None:
+                raise writer.error
+            key = _key_pressed(in_fd)
+            if key and ("q" in key or "Q" in key or "\x1b" == key):
+                break
+            next_tick += tick
+            wait = next_tick - time.monotonic()
+            if wait > 0:
+                time.sleep(wait)
+            else:  # behind: skip the ticks we missed rather than run to catch up
+                missed = int(-wait / tick)
+                late += missed
+                next_tick += missed * tick
+    except KeyboardInterrupt:
+        pass
+    finally:
+        seconds = time.monotonic() - start
+        writer.close()
+        renderer.close()
+        tail = b"\x1b_Ga=d,d=I,i=1,q=2\x1b\\" if graphics == "kitty" else b""
+        os.write(out_fd, tail + b"\x1b[0m\x1b[?25h\x1b[?1049l")
+        if old_term is not None:
+            import termios
+
+            termios.tcsetattr(in_fd, termios.TCSAFLUSH, old_term)
+    stats = {
+        "graphics": graphics,
+        "size": list(size),
+        "cells": [size[0], size[1] // 2] if graphics == "halfblock" else None,
+        "target_fps": fps,
+        "seconds": round(seconds, 3),
+        "rendered": rendered,
+        "shown": writer.shown,
+        "dropped": writer.dropped + late,
+        "dropped_by_writer": writer.dropped,
+        "late_ticks": late,
+        "fps_shown": round(writer.shown / seconds, 2) if seconds > 0 else 0.0,
+        "bytes_per_frame": round(writer.bytes / writer.shown) if writer.shown else 0,
+    }
+    if args.stats == "-":
+        print(json.dumps(stats), file=sys.stderr)
+    elif args.stats:
+        with open(args.stats, "w") as fh:
+            json.dump(stats, fh)
+            fh.write("\n")
+    return 0
