@@ -67,3 +67,51 @@ def test_between_and_yaw():
     cos = np.sum(out * v, -1) / np.linalg.norm(out, axis=-1) / np.linalg.norm(v, axis=-1)
     assert np.all(cos > 1 - 1e-12)
     assert np.allclose(quat.yaw(quat.from_yaw(np.array([0.3, -2.0]))), [0.3, -2.0])
+
+
+@pytest.mark.parametrize("order", EULER_ORDERS)
+def test_from_half_euler_closed_form_matches_scipy_in_degrees_and_writes_into_out(order):
+    """The BVH reader's path: degrees * pi/360 straight into a preallocated (F, J, 4)."""
+    deg = rng.uniform(-720, 720, (40, 7, 3))
+    deg[:5, :, 1] = 90.0  # gimbal lock
+    out = np.full((40, 7, 4), np.nan)
+    got = quat.from_half_euler(deg * (np.pi / 360), order, out=out)
+    assert got is out
+    ref = quat.from_scipy(R.from_euler(order, deg.reshape(-1, 3), degrees=True).as_quat()).reshape(40, 7, 4)
+    assert np.abs(np.abs(np.sum(out * ref, axis=-1)) - 1).max() < 1e-14
+    assert np.abs(np.linalg.norm(out, axis=-1) - 1).max() < 1e-14
+    # non-contiguous inputs and a lower-case order
+    assert np.allclose(quat.from_euler(np.radians(deg[:, ::2]), order.lower()), ref[:, ::2], atol=1e-14)
+    with pytest.raises(ValueError, match="Euler order"):
+        quat.from_euler(deg, "XYX")
+
+
+def test_forward_kinematics_matches_scipy_composition():
+    from engine import kinematics
+
+    F, J = 30, 12
+    parents = np.array([-1] + [int(rng.integers(0, j)) for j in range(1, J)])
+    r = R.random(F * J, random_state=9)
+    local = quat.from_scipy(r.as_quat()).reshape(F, J, 4)
+    offsets = rng.normal(size=(J, 3))
+    root = rng.normal(size=(F, 3))
+    trans = offsets + 0.1 * rng.normal(size=(F, J, 3))
+    for translations in (None, trans):
+        grot, gpos = kinematics.forward_kinematics(local, root, offsets, parents, translations)
+        assert grot.flags.c_contiguous and gpos.flags.c_contiguous
+        for f in (0, 17, 29):
+            world = []
+            for j in range(J):
+                rj = r[f * J + j]
+                t = offsets[j] if translations is None else translations[f, j]
+                if parents[j] < 0:
+                    world.append((rj, root[f]))
+                else:
+                    pr, pp = world[parents[j]]
+                    world.append((pr * rj, pp + pr.apply(t)))
+            assert np.abs(gpos[f] - np.array([w[1] for w in world])).max() < 1e-12
+            ref = quat.from_scipy(np.array([w[0].as_quat() for w in world]))
+            assert same_rotation(grot[f], ref) < 1e-12
+    # one frame, root broadcast from (3,)
+    g1, p1 = kinematics.forward_kinematics(local[:1], root[0], offsets, parents)
+    assert np.allclose(p1[0], kinematics.forward_kinematics(local, root, offsets, parents)[1][0])
