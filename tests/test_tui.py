@@ -168,6 +168,6 @@ def test_settings_form_validates_and_escape_closes(indexed_archive):
             assert "Joint=weight" in screen_text(app)
             await pilot.press("escape")
             assert type(app.screen).__name__ == "DatabasesScreen"
-            assert app.session.settings["sigma"] == "1.0"  # unchanged: the form was cancelled
+            assert app.session.settings["sigma"] == "0"  # unchanged: the form was cancelled
 
     asyncio.run(run())

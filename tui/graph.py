@@ -33,48 +33,171 @@ def available() -> str | None:
         return str(exc)
 
 
+def engine_settings(values: dict):
+    """The form's parsed values -> engine.database.Settings."""
+    database, _ = _modules()
+    fps = float(values.get("fps", 30.0))
+    return database.Settings(
+        fps=fps,
+        sigma=float(values.get("sigma", 0.0)),
+        threshold=float(values.get("threshold", 0.3)),
+        nu=float(values.get("nu", 0.1)),
+        root_weight=float(values.get("root_weight", 0.0)),
+        weights=tuple(dict(values.get("joint_weights", {})).items()),
+        blend_time=int(values.get("blend_window", 10)) / fps,
+        prune=str(values.get("prune", "scc")),
+    )
+
+
+def settings_texts(db) -> dict[str, str]:
+    """A database's settings as the form's texts (after a load)."""
+    s = db.settings
+    weights = ", ".join(f"{k}={v:g}" for k, v in s.weights) or "default"
+    return {"fps": f"{s.fps:g}", "sigma": f"{s.sigma:.6g}", "threshold": f"{s.threshold:g}", "nu": f"{s.nu:g}",
+            "blend_window": str(int(round(s.blend_time * s.fps))), "joint_weights": weights,
+            "root_weight": f"{s.root_weight:g}", "prune": s.prune}
+
+
+def build(clips: list[tuple[str, Any]], values: dict, progress: Progress, cancelled: Callable[[], bool]):
+    """Create from the first clip (the base motion, which fixes sigma when it is 0), then add
+    the others one by one: progress after each, cancellable between them."""
+    database, _ = _modules()
+    settings = engine_settings(values)
+    name, base = clips[0]
+    progress(0.0, f"base motion {name}")
+    db = database.create_database(base, settings, name=name)
+    for i, (name, motion) in enumerate(clips[1:], start=1):
+        if cancelled():
+            raise InterruptedError("cancelled")
+        progress(i / len(clips), f"adding {name}")
+        db = database.add_clips(db, [(name, motion)])
+    progress(1.0, "graph")
+    _ = db.graph  # the pruned graph, computed here rather than on the event loop
+    return db
+
+
+def add_clip(db, name: str, motion, progress: Progress, cancelled: Callable[[], bool]):
+    database, _ = _modules()
+    progress(0.0, f"adding {name}")
+    new = database.add_clips(db, [(name, motion)])
+    _ = new.graph
+    return new
+
+
+def load(path):
+    database, _ = _modules()
+    db = database.load_database(path)
+    _ = db.graph
+    return db
+
+
+def save(db, path) -> None:
+    database, _ = _modules()
+    database.save_database(db, path)
+
+
+def stats(db) -> list[tuple[str, str]]:
+    g = db.graph
+    F = db.num_frames
+    rows = [("clips", str(db.num_clips)), ("frames", f"{F} ({F / db.settings.fps:.1f} s at {db.settings.fps:g} fps)"),
+            ("sigma", f"{db.sigma:.4g}")]
+    for stage, n in db.stage_counts().items():
+        rows.append((f"transitions after {stage.replace('_', ' ')}", str(n)))
+    alive = int(np.count_nonzero(g.alive))
+    rows.append(("strongly connected component", f"{alive} frames ({alive / max(F, 1):.0%})"))
+    for w in db.warnings:
+        rows.append(("warning", str(w)))
+    return rows
+
+
+def clip_names(db) -> list[str]:
+    return list(db.clip_names)
+
+
+def _where(db, frame: int) -> tuple[str, int]:
+    c = int(db.clip_of_frame[frame])
+    return db.clip_names[c], int(frame - db.starts[c])
+
+
+def segments_of_path(db, path: np.ndarray) -> tuple[Segment, ...]:
+    """Runs of consecutive database frames: each run starts at a transition."""
+    path = np.asarray(path)
+    if len(path) == 0:
+        return ()
+    cuts = np.concatenate([[0], np.flatnonzero(path[1:] != path[:-1] + 1) + 1, [len(path)]])
+    out = []
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        clip, f = _where(db, int(path[a]))
+        out.append(Segment(int(a), int(b), clip, f))
+    return tuple(out)
+
+
+def random_walk(db, seed: int, seconds: float) -> PlayItem:
+    _, synthesis = _modules()
+    frames = max(2, int(round(seconds * db.settings.fps)))
+    path = synthesis.random_walk(db, frames, seed=seed)
+    motion = synthesis.render_path(db, path)
+    return PlayItem(motion, f"random walk, seed {seed}", segments_of_path(db, path))
+
+
 @dataclass(frozen=True)
 class Choice:
     """One upcoming transition in choice mode."""
 
-    probability: float
+    probability: float  # its share at the frame it leaves from
+    reach: float  # that a random walk from now takes exactly this transition first
     clip: str
     frame: int
-    root_path: np.ndarray  # (N, 2) top-down x, z, starting where the avatar is
-    token: Any  # what the engine needs to take it
-
-
-def build(clips: list[tuple[str, Any]], values: dict, progress: Progress, cancelled: Callable[[], bool]):
-    raise GraphUnavailable("engine.database not available yet")
-
-
-def add_clip(db, name: str, motion, progress: Progress, cancelled: Callable[[], bool]):
-    raise GraphUnavailable("engine.database not available yet")
-
-
-def load(path):
-    raise GraphUnavailable("engine.database not available yet")
-
-
-def save(db, path) -> None:
-    raise GraphUnavailable("engine.database not available yet")
-
-
-def stats(db) -> list[tuple[str, str]]:
-    return []
-
-
-def clip_names(db) -> list[str]:
-    return []
-
-
-def random_walk(db, seed: int, seconds: float) -> PlayItem:
-    raise GraphUnavailable("engine.synthesis not available yet")
+    root_path: np.ndarray  # (N, 2) top-down x, z, starting where the avatar will be
+    frames_ahead: int
+    token: Any  # the engine's Choice
 
 
 class LiveWalk:
-    """Choice mode: a walk that grows as it plays; `choices(k)` lists the next
-    transitions, `take(choice)` commits one."""
+    """Choice mode: a walk that grows as it plays (engine.synthesis.Walker). `choices(k)`
+    lists the transitions ahead of its end, `take(choice)` walks on through that one,
+    `take_default()` walks on by chance for about a second."""
 
     def __init__(self, db, seed: int) -> None:
-        raise GraphUnavailable("engine.synthesis not available yet")
+        _, synthesis = _modules()
+        self.db = db
+        self.seed = seed
+        self.walker = synthesis.Walker(db, seed=seed)
+        pose = self.walker.pose()
+        self.frames = [pose.frame]
+        self.rotations = [pose.rotations]
+        self.roots = [pose.root]
+        self._extend(int(round(2 * db.settings.fps)))
+
+    def _extend(self, n: int) -> None:
+        for _ in range(n):
+            pose = self.walker.step()
+            self.frames.append(pose.frame)
+            self.rotations.append(pose.rotations)
+            self.roots.append(pose.root)
+
+    def item(self) -> PlayItem:
+        motion = self.db.skeleton_motion(np.stack(self.rotations), np.stack(self.roots))
+        return PlayItem(motion, f"choice mode, seed {self.seed}", segments_of_path(self.db, np.asarray(self.frames)))
+
+    def root_path_so_far(self, seconds: float = 3.0) -> np.ndarray:
+        n = int(seconds * self.db.settings.fps)
+        r = np.asarray(self.roots[-n:])
+        return r[:, [0, 2]]
+
+    def choices(self, k: int) -> list[Choice]:
+        out = []
+        for c in self.walker.choices(k):
+            clip, f = _where(self.db, int(c.target))
+            path = np.asarray(c.root_path)[:, [0, 2]]
+            start = np.asarray(self.roots[-1])[[0, 2]]
+            out.append(Choice(float(c.probability), float(c.reach_probability), clip, f, np.concatenate([start[None], path]), int(c.frames_ahead), c))
+        return out
+
+    def take(self, choice: Choice) -> None:
+        self.walker.request(choice.token)
+        self._extend(choice.frames_ahead + 1 + int(round(0.5 * self.db.settings.fps)))
+
+    def take_default(self) -> Choice | None:
+        self._extend(int(round(self.db.settings.fps)))
+        return None

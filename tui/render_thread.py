@@ -23,6 +23,8 @@ class RenderRequest:
     width: int  # pixels
     pixel_height: int
     serial: int
+    floor: float | None = None  # ground height, file units (None: the lowest point now)
+    metres_per_unit: float | None = None  # None: guessed from `height`
 
 
 def make_renderer(width: int, height: int, prefer: str = "auto"):
@@ -32,8 +34,10 @@ def make_renderer(width: int, height: int, prefer: str = "auto"):
             from . import engine_render
 
             return engine_render.make(width, height)
-        except Exception:  # no EGL, no engine.render yet: draw the stick figure
-            pass
+        except Exception as exc:  # no EGL / no engine.render: draw the stick figure
+            import logging
+
+            logging.getLogger(__name__).warning("OpenGL renderer unavailable, using the sketch: %s", exc)
     from .sketch import SketchRenderer
 
     return SketchRenderer(width, height)
@@ -85,7 +89,8 @@ class RenderThread:
                 elif size != (req.width, req.pixel_height):
                     renderer.resize(req.width, req.pixel_height)
                     size = (req.width, req.pixel_height)
-                image = renderer.render(req.positions, req.parents, req.centre, req.height, req.camera)
+                image = renderer.render(req.positions, req.parents, req.centre, req.height, req.camera,
+                                        floor=req.floor, metres_per_unit=req.metres_per_unit)
                 self.frames_drawn += 1
             except Exception as exc:  # keep the thread alive; show the error instead
                 self.error = f"{type(exc).__name__}: {exc}"

@@ -38,6 +38,7 @@ def save_png(app, path: str | Path, cell: tuple[int, int] = (9, 18)) -> Path:
     draw = ImageDraw.Draw(img)
     font = ImageFont.truetype(FONT, 15)
     bold = ImageFont.truetype(FONT_BOLD, 15) if Path(FONT_BOLD).exists() else font
+    texts = []  # glyphs are drawn after every background, so descenders (_) are not covered
     for y, strip in enumerate(strips):
         x = 0
         for seg in strip:
@@ -54,8 +55,10 @@ def save_png(app, path: str | Path, cell: tuple[int, int] = (9, 18)) -> Path:
                 else:
                     draw.rectangle([x0, y0, x0 + cw - 1, y0 + ch - 1], fill=bg)
                     if char.strip():
-                        draw.text((x0, y0 + 1), char, font=bold if style and style.bold else font, fill=fg)
+                        texts.append((x0, y0, char, bold if style and style.bold else font, fg))
                 x += 1
+    for x0, y0, char, f, fg in texts:
+        draw.text((x0, y0 + 1), char, font=f, fill=fg)
     path = Path(path)
     img.save(path)
     return path

@@ -73,7 +73,7 @@ class DatabaseSession:
             report, cancelled = self._progress_from_thread(job)
             try:
                 result = fn(report, cancelled)
-            except (Cancelled, WorkerCancelled):
+            except (Cancelled, WorkerCancelled, InterruptedError):
                 self.app.call_from_thread(self._tell, Progress(job, 0.0, "cancelled", done=True, error="cancelled"))
                 return
             except Exception as exc:
@@ -93,6 +93,8 @@ class DatabaseSession:
                 self.path = Path(path)
             if clips is not None:
                 self.clips = clips
+            if job in ("load", "default") and clips is None:
+                self.settings = graph.settings_texts(db)
         self._tell(Progress(job, 1.0, "done", done=True))
         self._tell(DatabaseReady(self.database, job))
 
@@ -113,14 +115,8 @@ class DatabaseSession:
         return clips
 
     def default_rows(self) -> list:
-        rows = [r for r in self.app.entries if r.category in DEFAULT_CATEGORIES and r.status in ("ok", "unindexed")]
-        # one walk and one run clip of each kind keeps the first build to seconds
-        picked, seen = [], set()
-        for r in rows:
-            if r.category not in seen:
-                picked.append(r)
-                seen.add(r.category)
-        return picked
+        """The walk and run clips (about 40 s at 30 fps on the sample archive: built in ~2 s)."""
+        return [r for r in self.app.entries if r.category in DEFAULT_CATEGORIES and r.status in ("ok", "unindexed")]
 
     def open_default(self, rebuild: bool = False) -> None:
         """Load ARCHIVE/.avatar/default.avdb, or build it from walk + run clips at 30 fps."""

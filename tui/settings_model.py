@@ -24,10 +24,10 @@ def _positive(kind):
     return parse
 
 
-def _unit(text: str) -> float:
-    v = float(text)
-    if not 0.0 <= v <= 1.0:
-        raise ValueError("must be between 0 and 1")
+def _non_negative_int(text: str) -> int:
+    v = int(text)
+    if v < 0:
+        raise ValueError("must be >= 0")
     return v
 
 
@@ -55,23 +55,31 @@ def _weights(text: str) -> dict[str, float]:
     return out
 
 
-def _root_option(text: str) -> str:
+def _threshold(text: str) -> float:
+    v = float(text)
+    if not 0.0 <= v < 1.0:
+        raise ValueError("must be in [0, 1)")
+    return v
+
+
+def _prune(text: str) -> str:
     text = text.strip()
-    if text not in ROOT_OPTIONS:
-        raise ValueError("one of " + ", ".join(ROOT_OPTIONS))
+    if text not in PRUNE_RULES:
+        raise ValueError("one of " + ", ".join(PRUNE_RULES))
     return text
 
 
-ROOT_OPTIONS = ("ignore", "height", "full")
+PRUNE_RULES = ("scc", "future_cost")
 
 FIELDS = (
-    Field("fps", "frame rate (fps)", "30", _positive(float), "frames per second the database is resampled to"),
-    Field("sigma", "sigma", "1.0", _positive(float), "scale of the transition probability exp(-D/sigma)"),
-    Field("threshold", "threshold", "0.5", _non_negative, "largest distance kept as a transition"),
-    Field("nu", "velocity weight nu", "1.0", _non_negative, "weight of joint velocities against positions"),
-    Field("blend_window", "blend window (frames)", "10", _positive(int), "frames blended across a transition"),
+    Field("fps", "frame rate (fps)", "30", _positive(float), "clips are resampled to this rate"),
+    Field("sigma", "sigma", "0", _non_negative, "P = exp(-D/sigma); 0: 0.1 x the mean distance"),
+    Field("threshold", "threshold", "0.3", _threshold, "keep transitions with P above it"),
+    Field("nu", "velocity weight nu", "0.1", _non_negative, "weight of joint velocities"),
+    Field("blend_window", "blend window (frames)", "10", _non_negative_int, "frames blended at a transition"),
     Field("joint_weights", "joint weights", "default", _weights, "default, or Joint=weight, ..."),
-    Field("root_position", "root position", "ignore", _root_option, "ignore / height / full: how the root counts"),
+    Field("root_weight", "root position weight", "0", _non_negative, "0 ignores the root position"),
+    Field("prune", "dead ends", "scc", _prune, "scc (largest component) or future_cost"),
 )
 
 

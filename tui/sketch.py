@@ -48,11 +48,12 @@ class SketchRenderer:
         y = self.height / 2 - (rel[:, 1] + camera.pan_y * scale_len) * s
         return x, y, rel[:, 2]
 
-    def render(self, positions: np.ndarray, parents: np.ndarray, centre: np.ndarray, height: float, camera: Camera) -> np.ndarray:
+    def render(self, positions: np.ndarray, parents: np.ndarray, centre: np.ndarray, height: float, camera: Camera,
+               floor: float | None = None, metres_per_unit: float | None = None) -> np.ndarray:
         img = self._background.copy()
         scale_len = max(height, 1e-6)
         # floor grid on y = floor level, around the centre
-        floor_y = float(positions[:, 1].min())
+        floor_y = float(positions[:, 1].min()) if floor is None else float(floor)
         step = scale_len / 2
         gx = math.floor(centre[0] / step) * step
         gz = math.floor(centre[2] / step) * step

@@ -52,9 +52,9 @@ class ChoiceRow(Horizontal):
         self.query_one(RootMiniMap).set_path(choice.root_path, past)
         t = Text()
         t.append(f"{self.index + 1}", style="bold reverse")
-        t.append(f"  {choice.probability:5.1%}\n")
+        t.append(f"  p {choice.probability:4.0%}  reach {choice.reach:4.0%}\n")
         t.append(printable(choice.clip), style="cyan")
-        t.append(f"\nframe {choice.frame}")
+        t.append(f"\nframe {choice.frame}, in {choice.frames_ahead} frames")
         self.query_one(Static).update(t)
 
 
@@ -93,6 +93,8 @@ class SynthesisScreen(Screen):
         self.show_choices()
         self.show_state()
         self.query_one(PlayerView).focus()
+        if self.database is not None:
+            self.action_randomize(self.seed)
 
     @property
     def view(self) -> PlayerView:

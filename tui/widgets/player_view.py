@@ -66,6 +66,8 @@ class PlayerView(Vertical, can_focus=True):
         self.camera = Camera()
         self._positions: np.ndarray | None = None
         self._height = 1.0
+        self._parents = np.zeros(0, dtype=np.int64)
+        self._floor = 0.0
         self._still_centre = np.zeros(3)
         self._last_time: float | None = None
         self._serial = 0
@@ -85,6 +87,11 @@ class PlayerView(Vertical, can_focus=True):
         motion = item.motion
         self.item = item
         self._positions = motion.positions()
+        self._parents = np.asarray(motion.parents)
+        if len(motion.end_parents):  # End Sites make heads, hands and toes
+            self._positions = np.concatenate([self._positions, motion.end_site_positions()], axis=1)
+            self._parents = np.concatenate([self._parents, motion.end_parents])
+        self._floor = float(self._positions[:, :, 1].min()) if motion.num_frames else 0.0
         h = float(self._positions[:, :, 1].max() - self._positions[:, :, 1].min()) if motion.num_frames else 1.0
         self._height = max(h, 0.5 * float(motion.size), 1e-6)
         root = self._positions[:, 0]
@@ -130,7 +137,8 @@ class PlayerView(Vertical, can_focus=True):
             centre = self._still_centre
         w, h = viewport.pixel_size()
         self._serial += 1
-        self.render_thread.submit(viewport, RenderRequest(pos, item.motion.parents, centre, self._height, self.camera, w, h, self._serial))
+        self.render_thread.submit(viewport, RenderRequest(pos, self._parents, centre, self._height, self.camera, w, h, self._serial,
+                                                             floor=self._floor))
         self.query_one(Timeline).set_state(f, pb.num_frames)
         self._update_status()
         self.post_message(FrameShown(f))
