@@ -453,10 +453,11 @@ def convert(motion: Motion, skeleton: str | Skeleton = "human", fps: float | Non
     L_t = float(leg_len(trest, tix))
     unit, scale = _unit_guess(L_s, L_t)
     root_scale = L_t / max(L_s, 1e-12)
-    if unit != "m":
-        notes.append(f"units look like {unit} ({scale:.6g} m per unit)")
     if abs(math.log(L_s * scale / L_t)) > math.log(1.6):
-        notes.append(f"leg length {L_s * scale:.3g} m is unusual for skeleton {sk.name!r} ({L_t:.3g} m)")
+        notes.append(f"no common unit gives a leg length like skeleton {sk.name!r}'s ({L_t:.3g} m); scaled by leg length")
+        unit, scale = "?", root_scale
+    elif unit != "m":
+        notes.append(f"units look like {unit} ({scale:.6g} m per unit)")
 
     # ---- aims ----------------------------------------------------------------------------------
     mapped = set(int(s) for s in tsrc if s >= 0)

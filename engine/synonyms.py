@@ -208,10 +208,10 @@ def detect_convention(names: list[str] | tuple[str, ...]) -> str:
         return "bandai"
     if has(r"^(upperleg01|lowerarm01|spine05)\.[LR]?", re.IGNORECASE) or has(r"^(Up|Lo)(Arm|Leg)_[LR]$"):
         return "makehuman"
-    if {"lhipjoint", "lowerback"} & low or "fingerbase" in keys and "neck1" in keys:
-        return "cmu"
     if {"lhumerus", "lfemur", "ltibia", "lradius"} & low:
         return "cmu-asf"
+    if {"lhipjoint", "lowerback"} & low or "fingerbase" in keys and "neck1" in keys:
+        return "cmu"
     if {"lshldr", "lthigh", "lshin", "abdomen"} & low:
         return "daz"
     if {"leftcollar", "leftuparm", "leftlowarm", "leftlowleg"} & low:
