@@ -134,7 +134,7 @@ def _fit_chain(src: list[int], tgt: tuple[str, ...]) -> list[tuple[str, int]]:
     return [(tgt[k], src[i]) for k, i in enumerate(idx)]
 
 
-def map_joints(names, parents, skeleton: Skeleton, what: str = "motion") -> JointMap:
+def map_joints(names, parents, skeleton: Skeleton) -> JointMap:
     """Map source joints onto the skeleton's canonical joints (names, then structure)."""
     names = list(names)
     parents = np.asarray(parents)
@@ -233,7 +233,7 @@ def map_joints(names, parents, skeleton: Skeleton, what: str = "motion") -> Join
     missing = [S + n for S in SIDES for n in LIMB_CORE if S + n not in found and skeleton.has(S + n)]
     if missing:
         raise ConversionError(
-            f"{what}: no recognisable {skeleton.kind} for skeleton {skeleton.name!r} "
+            f"no recognisable {skeleton.kind} for skeleton {skeleton.name!r} "
             f"(naming looks like {convention!r}); cannot find {', '.join(missing)}"
         )
     tops = [found.get(S + "Shoulder", found[S + "Arm"]) for S in SIDES]
@@ -414,7 +414,7 @@ def convert(motion: Motion, skeleton: str | Skeleton = "human", fps: float | Non
     best_err = rest_err if ref_frame is None else ref_err
     if best_err > POSTURE_TOLERANCE_DEG:
         raise ConversionError(
-            f"motion: the skeleton's joints are named like a {sk.kind} ({jm.convention!r}) but its posture is not "
+            f"the skeleton's joints are named like a {sk.kind} ({jm.convention!r}) but its posture is not "
             f"(spine-to-leg angle off by {best_err:.0f} degrees from skeleton {sk.name!r}): not converting"
         )
     if ref_frame is None:
