@@ -15,8 +15,8 @@ def add_parser(sub) -> None:
 def describe(motion) -> dict:
     return {
         "joints": [
-            {"name": n, "parent": (motion.names[p] if p >= 0 else None), "channels": list(ch)}
-            for n, p, ch in zip(motion.names, motion.parents.tolist(), motion.channels)
+            {"name": n, "parent": (motion.names[p] if p >= 0 else None), "channels": list(ch), "rotation_order": o or None}
+            for n, p, ch, o in zip(motion.names, motion.parents.tolist(), motion.channels, motion.rotation_orders)
         ],
         "num_joints": motion.num_joints,
         "num_channels": sum(len(c) for c in motion.channels),
@@ -25,6 +25,7 @@ def describe(motion) -> dict:
         "fps": motion.fps,
         "duration": motion.duration,
         "end_sites": int(len(motion.end_parents)),
+        "size": motion.size,
         "warnings": list(motion.warnings),
     }
 
