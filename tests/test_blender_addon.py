@@ -87,8 +87,10 @@ def test_avatar_command_lookup(tmp_path, monkeypatch):
         synth.find_avatar_command("")
     with pytest.raises(synth.SynthError, match="not found"):
         synth.find_avatar_command(str(tmp_path / "no-such-avatar"))
-    opts = synth.SynthOptions(database="db.avdb", frames=12, seed=3, output="o.bvh", extra="--fps 30")
-    assert synth.synth_command(["avatar"], opts) == ["avatar", "synth", "db.avdb", "--frames", "12", "--seed", "3", "-o", "o.bvh", "--fps", "30"]
+    opts = synth.SynthOptions(database="db.avdb", frames=12, seed=3, output="o b.bvh", start=5, min_dwell=8, extra="--x 'a b'")
+    assert synth.synth_command(["avatar"], opts) == [
+        "avatar", "synth", "db.avdb", "--frames", "12", "--seed", "3", "--start", "5", "--min-dwell", "8", "-o", "o b.bvh", "--x", "a b"
+    ]  # fmt: skip
     with pytest.raises(synth.SynthError, match="at least 1"):
         synth.synth_command(["avatar"], synth.SynthOptions("db.avdb", 0, 0, "o.bvh"))
 

@@ -85,6 +85,18 @@ class IMPORT_ANIM_OT_avatar_synth(bpy.types.Operator, ImportHelper):
 
     frames: IntProperty(name="Frames", description="Length of the new motion, in frames of the database", default=300, min=1, soft_max=100000)
     seed: IntProperty(name="Seed", description="Random seed: the same seed makes the same motion", default=0, min=0)
+    start: IntProperty(
+        name="Start at",
+        description="Database frame the motion starts from; -1: chosen by the seed",
+        default=-1,
+        min=-1,
+    )
+    min_dwell: IntProperty(
+        name="Min dwell",
+        description="Frames to follow a clip after each jump; 0: synthesis's default (the blend window)",
+        default=0,
+        min=0,
+    )
     extra_options: StringProperty(
         name="More options",
         description="Further `avatar synth` options, as on the command line",
@@ -100,7 +112,7 @@ class IMPORT_ANIM_OT_avatar_synth(bpy.types.Operator, ImportHelper):
 
     def draw(self, context):
         col = self.layout.column()
-        for name in ("frames", "seed", "extra_options", "frame_start", "bvh_path"):
+        for name in ("frames", "seed", "start", "min_dwell", "extra_options", "frame_start", "bvh_path"):
             col.prop(self, name)
 
     def execute(self, context):
@@ -110,7 +122,15 @@ class IMPORT_ANIM_OT_avatar_synth(bpy.types.Operator, ImportHelper):
         out = bpy.path.abspath(self.bvh_path) if self.bvh_path else os.path.join(
             bpy.app.tempdir or os.path.dirname(database), f"{safe_name(stem)}_seed{self.seed}.bvh"
         )
-        opts = synth.SynthOptions(database=database, frames=self.frames, seed=self.seed, output=out, extra=self.extra_options)
+        opts = synth.SynthOptions(
+            database=database,
+            frames=self.frames,
+            seed=self.seed,
+            output=out,
+            start=self.start if self.start >= 0 else None,
+            min_dwell=self.min_dwell or None,
+            extra=self.extra_options,
+        )
         try:
             avatar = synth.find_avatar_command(prefs.avatar_command if prefs else "", build_info().get("avatar_command", ""))
             synth.run_synth(avatar, opts, timeout=prefs.timeout if prefs else 600.0)

@@ -25,6 +25,8 @@ class SynthOptions:
     frames: int
     seed: int
     output: str
+    start: int | None = None  # database frame to start from; None: chosen by the seed
+    min_dwell: int | None = None  # frames to follow a clip after a jump; None: synth's default
     extra: str = ""  # further `avatar synth` options, shell words
 
 
@@ -59,14 +61,19 @@ def find_avatar_command(configured: str = "", fallback: str = "") -> list[str]:
 
 
 def synth_command(avatar: list[str], opts: SynthOptions) -> list[str]:
-    """`avatar synth DB --frames N --seed S -o OUT.bvh [extra...]`."""
+    """`avatar synth DB --frames N --seed S [--start F] [--min-dwell D] -o OUT.bvh [extra...]`."""
     if opts.frames < 1:
         raise SynthError(f"frames must be at least 1, not {opts.frames}")
+    more = []
+    if opts.start is not None:
+        more += ["--start", str(opts.start)]
+    if opts.min_dwell is not None:
+        more += ["--min-dwell", str(opts.min_dwell)]
     try:
         extra = shlex.split(opts.extra)
     except ValueError as exc:
         raise SynthError(f"cannot read the extra synthesis options {opts.extra!r}: {exc}") from None
-    return [*avatar, "synth", opts.database, "--frames", str(opts.frames), "--seed", str(opts.seed), "-o", opts.output, *extra]
+    return [*avatar, "synth", opts.database, "--frames", str(opts.frames), "--seed", str(opts.seed), *more, "-o", opts.output, *extra]
 
 
 def run_synth(avatar: list[str], opts: SynthOptions, timeout: float | None = None) -> str:
