@@ -154,14 +154,14 @@ def test_settings_form_validates_and_escape_closes(indexed_archive):
             await pilot.press("e")
             form = app.screen
             assert type(form).__name__ == "SettingsScreen"
-            sigma = form.query_one("#field-sigma")
-            sigma.value = "-3"
+            fps = form.query_one("#field-fps")
+            fps.value = "0"
             await pilot.pause(0.1)
             assert "must be > 0" in screen_text(app)
             assert form.query_one("#apply").disabled
             await pilot.press("enter")  # refused while invalid
             assert app.screen is form
-            sigma.value = "2"
+            fps.value = "24"
             weights = form.query_one("#field-joint_weights")
             weights.value = "LeftFoot=2, nonsense"
             await pilot.pause(0.1)

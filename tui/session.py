@@ -32,6 +32,7 @@ class DatabaseSession:
         self.clips: list = []  # ClipRows the database was built from
         self.worker: Worker | None = None
         self.last_error: str | None = None
+        self.history: list[Progress] = []  # the latest progress reports, oldest first
 
     @property
     def default_path(self) -> Path:
@@ -43,6 +44,8 @@ class DatabaseSession:
 
     # ---- messages to whoever shows the session ----------------------------------------
     def _tell(self, message) -> None:
+        if isinstance(message, Progress):
+            self.history = self.history[-199:] + [message]
         for name in ("databases", "synthesis"):
             if self.app.is_screen_installed(name):
                 self.app.get_screen(name).post_message(message)
