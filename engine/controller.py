@@ -469,7 +469,50 @@ def follow_run(db: MatchingDatabase, path: Path, frames: int, *, speed: float = 
     return _record(ctrl, frames)
 
 
+def scripted_run(source, *, steer: str | None = None, follow=None, frames: int, seed: int = 0, speed: float = 1.2) -> tuple[SteeringRun, list[str]]:
+    """What `avatar synth DB --steer ... | --follow PATH.json` runs: `source` is a motion
+    database (engine.database.Database), a MatchingDatabase or [(name, Motion)]; `follow` a
+    Path, a list of [x, z] points or a JSON file name. Returns the run and report lines."""
+    from .matching import matching_database_for
+    from .paths import load_path, path_deviation, path_from_points
+
+    if (steer is None) == (follow is None):
+        raise ValueError("give exactly one of steer and follow")
+    if frames < 1:
+        raise ValueError("frames must be at least 1")
+    db = matching_database_for(source)
+    lines = [f"steering database: {db.num_frames} frames, {len(db.range_starts)} clips (with mirrors), {db.fps:g} fps"]
+    if steer is not None:
+        schedule = parse_steer_schedule(steer)
+        run = steer_run(db, schedule, frames, speed=speed, seed=seed)
+        from .matching import MatchingJoints, facing_heading
+
+        measured = facing_heading(run.motion.positions(), MatchingJoints.of(run.motion.names))  # of the output itself
+        for k, (t, h) in enumerate(schedule):
+            end = schedule[k + 1][0] if k + 1 < len(schedule) else frames / db.fps
+            f = min(int(round((end - 0.5) * db.fps)), frames - 1)
+            if f >= 0 and end > t:
+                got = float(np.degrees(wrap_angle(measured[f])))
+                lines.append(f"hold {np.degrees(h):.0f} deg from {t:g} s: heading {got:.1f} deg at {f / db.fps:.2f} s")
+    else:
+        path = follow
+        if isinstance(path, (str, bytes)) or hasattr(path, "__fspath__"):
+            path = load_path(path)
+        elif not isinstance(path, Path):
+            path = path_from_points(path)
+        run = follow_run(db, path, frames, speed=speed, seed=seed)
+        prog = run.path_progress
+        done = np.flatnonzero(np.nan_to_num(prog) >= path.length - 0.05)
+        upto = int(done[0]) + 1 if len(done) else frames
+        d = path_deviation(path, run.positions[:upto], float(np.nan_to_num(prog)[upto - 1]))
+        lines.append(f"path {path.length:.2f} m: covered {100 * d.final_progress:.0f}% in {upto / db.fps:.2f} s; "
+                     f"distance from the path mean {d.mean:.3f} m, max {d.max:.3f} m")
+    lines.append(f"{run.jumps} jumps in {run.searches} searches over {frames} frames")
+    return run, lines
+
+
 __all__ = [
+    "scripted_run",
     "ControllerSettings", "ControllerState", "SteeringController", "SteeringRun", "parse_steer_schedule",
     "steer_run", "follow_run", "spring_velocity_step", "spring_angle_step", "halflife_to_damping",
 ]

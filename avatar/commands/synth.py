@@ -13,6 +13,10 @@ def add_parser(sub) -> None:
     p.add_argument("--start", type=int, default=None, help="database frame to start from (default: seeded)")
     p.add_argument("--min-dwell", type=int, default=None, help="frames to follow a clip after a jump (default: the blend window)")
     p.add_argument("-o", "--output", required=True, help="the BVH file to write")
+    steer = p.add_mutually_exclusive_group()  # issue 9: the steering controller instead of a random walk
+    steer.add_argument("--steer", metavar="T:H,...", help="from time T seconds hold heading H degrees, e.g. 0:0,4:90,8:-90")
+    steer.add_argument("--follow", metavar="PATH.json", help="walk along a JSON list of [x, z] points in metres")
+    p.add_argument("--speed", type=float, default=1.2, help="with --steer/--follow: walking speed asked, m/s (1.2)")
     p.set_defaults(run=run)
 
 
@@ -24,6 +28,8 @@ def run(args) -> int:
         if args.frames < 1:
             raise ValueError("--frames must be at least 1")
         db = database.load_database(args.db)
+        if getattr(args, "steer", None) or getattr(args, "follow", None):
+            return _run_steering(args, db)
         path = synthesis.random_walk(db, args.frames, args.seed, args.start, args.min_dwell)
         synthesis.export_bvh(synthesis.render_path(db, path), args.output)
     except (ValueError, OSError) as exc:
@@ -31,4 +37,18 @@ def run(args) -> int:
         return 1
     jumps = int((path[1:] != path[:-1] + 1).sum())
     print(f"{printable(args.output)}: {len(path)} frames, {jumps} transitions")
+    return 0
+
+
+def _run_steering(args, db) -> int:
+    """--steer / --follow: engine.controller (docs/steering.md)."""
+    import engine
+    from avatar.text import printable
+    from engine.controller import scripted_run
+
+    run, lines = scripted_run(db, steer=args.steer, follow=args.follow, frames=args.frames, seed=args.seed, speed=args.speed)
+    engine.save_bvh(run.motion, args.output)
+    for line in lines:
+        print(printable(line))
+    print(f"{printable(args.output)}: {run.motion.num_frames} frames, {run.jumps} transitions")
     return 0
