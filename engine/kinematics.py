@@ -54,6 +54,8 @@ def forward_kinematics(
     F, J = rotations.shape[:2]
     parents = np.asarray(parents)
     offsets = np.asarray(offsets, dtype=float).reshape(J, 3)
+    if F == 1:
+        return _forward_kinematics_one_frame(rotations, root, offsets, parents, translations)
     R = np.ascontiguousarray(rotations.transpose(2, 1, 0))  # (4, J, F)
     G = np.empty((4, J, F))
     P = np.empty((3, J, F))
@@ -110,6 +112,40 @@ def forward_kinematics(
         pz += np.multiply(ax, ty, out=t)
         pz -= np.multiply(ay, tx, out=t)
     return np.ascontiguousarray(G.transpose(2, 1, 0)), np.ascontiguousarray(P.transpose(2, 1, 0))
+
+
+def _forward_kinematics_one_frame(rotations, root, offsets, parents, translations):
+    """The same products in plain floats: one pose (a TUI tick) costs microseconds, not
+    the ~40 numpy calls per joint the vectorized path pays whatever F is."""
+    J = rotations.shape[1]
+    rot = rotations[0].tolist()
+    off = (offsets if translations is None else np.asarray(translations, dtype=float)[0]).tolist()
+    grot: list = [None] * J
+    gpos: list = [None] * J
+    for j, p in enumerate(parents.tolist()):
+        bw, bx, by, bz = rot[j]
+        if p < 0:
+            grot[j] = (bw, bx, by, bz)
+            gpos[j] = tuple(np.asarray(root, dtype=float).reshape(-1, 3)[0].tolist())
+            continue
+        aw, ax, ay, az = grot[p]
+        grot[j] = (
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        )
+        vx, vy, vz = off[j]
+        tx = 2.0 * (ay * vz - az * vy)
+        ty = 2.0 * (az * vx - ax * vz)
+        tz = 2.0 * (ax * vy - ay * vx)
+        px, py, pz = gpos[p]
+        gpos[j] = (
+            px + vx + aw * tx + (ay * tz - az * ty),
+            py + vy + aw * ty + (az * tx - ax * tz),
+            pz + vz + aw * tz + (ax * ty - ay * tx),
+        )
+    return np.array(grot, dtype=float).reshape(1, J, 4), np.array(gpos, dtype=float).reshape(1, J, 3)
 
 
 def end_site_positions(

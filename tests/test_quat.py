@@ -112,6 +112,10 @@ def test_forward_kinematics_matches_scipy_composition():
             assert np.abs(gpos[f] - np.array([w[1] for w in world])).max() < 1e-12
             ref = quat.from_scipy(np.array([w[0].as_quat() for w in world]))
             assert same_rotation(grot[f], ref) < 1e-12
-    # one frame, root broadcast from (3,)
-    g1, p1 = kinematics.forward_kinematics(local[:1], root[0], offsets, parents)
-    assert np.allclose(p1[0], kinematics.forward_kinematics(local, root, offsets, parents)[1][0])
+    # one frame (a plain-float path), root given as (3,), with and without translations
+    for translations in (None, trans):
+        many = kinematics.forward_kinematics(local, root, offsets, parents, translations)
+        for f in (0, 29):
+            one = kinematics.forward_kinematics(local[f : f + 1], root[f], offsets, parents, None if translations is None else translations[f : f + 1])
+            assert one[0].shape == (1, J, 4) and one[1].shape == (1, J, 3)
+            assert np.abs(one[0][0] - many[0][f]).max() < 1e-14 and np.abs(one[1][0] - many[1][f]).max() < 1e-12
