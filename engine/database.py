@@ -301,6 +301,21 @@ def add_clips(db: Database, clips) -> Database:
     return _append(db, rows, flips)
 
 
+#: Settings that only change the last pruning steps or the blending: no distances to recompute.
+RETUNABLE = ("max_per_frame", "prune", "blend_time")
+
+
+def retune(db: Database, **changes) -> Database:
+    """The database with other RETUNABLE settings (milliseconds: no distances are recomputed).
+    Other settings change the distances: build the database again."""
+    bad = set(changes) - set(RETUNABLE)
+    if bad:
+        raise ValueError(f"{sorted(bad)} change the distances; create the database again")
+    new = dataclasses.replace(db, settings=dataclasses.replace(db.settings, **changes))
+    new.__dict__["features"] = db.features
+    return new
+
+
 def _stack(db, rows):
     rot = np.concatenate([db.rotations] + [m.rotations for _, m, _ in rows])
     root = np.concatenate([db.root] + [m.root for _, m, _ in rows])

@@ -38,6 +38,7 @@ import contextlib
 import ctypes
 import glob
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -128,58 +129,91 @@ def clip_layout(starts: np.ndarray, F: int) -> tuple[np.ndarray, np.ndarray, np.
     return cid, first, last
 
 
-def _block(L, R, r0, r1, lo, own_below, dmax, first, last, first_cols, last_cols):
+def nonzero_2d(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """np.nonzero of a C-contiguous 2-D bool array, fast when it is sparse (scans 8 bytes
+    at a time)."""
+    R, W = m.shape
+    flat = m.reshape(-1)
+    n8 = flat.size - flat.size % 8
+    wi = np.flatnonzero(flat[:n8].view(np.uint64))
+    idx = (wi[:, None] * 8 + np.arange(8)).ravel()
+    idx = idx[flat[idx]]
+    if n8 < flat.size:
+        idx = np.concatenate((idx, n8 + np.flatnonzero(flat[n8:])))
+    return np.divmod(idx, W)
+
+
+class _Buffers(threading.local):
+    """Per-thread work arrays, reused from block to block (fresh memory costs page faults)."""
+
+    def get(self, name: str, size: int, dtype) -> np.ndarray:
+        buf = getattr(self, name, None)
+        if buf is None or buf.size < size or buf.dtype != dtype:
+            buf = np.empty(size, dtype=dtype)
+            setattr(self, name, buf)
+        return buf[:size]
+
+
+_DENSE = 0.02  # above this fraction of pairs under the threshold, test horizontal minima densely
+
+
+def _block(L, R, r0, r1, lo, own_below, dmax, first, last, bufs: _Buffers):
     """Candidates (k, j, s) of S rows [r0, r1) that pass threshold + 8-neighbour local minimum.
 
     Columns [lo, F). A pair is owned by this block if j > k or j < own_below. Returns the
     candidates and the number of owned pairs under the threshold (k != j)."""
     F = R.shape[0]
     rs, re = max(r0 - 1, 0), min(r1 + 1, F)
-    B = L[rs:re] @ R[lo:].T  # (re-rs, F-lo) = S
+    nr, W = re - rs, F - lo
+    B = bufs.get("S", nr * W, np.float32).reshape(nr, W)
+    np.matmul(L[rs:re], R[lo:].T, out=B)  # S for rows rs..re-1, columns lo..F-1
     c0 = r0 - rs
     core = B[c0: c0 + (r1 - r0)]
-    m = core < dmax
-    # owned-pair count under the threshold (before the horizontal test)
+    m = bufs.get("mask", core.size, np.bool_).reshape(core.shape)
+    np.less(core, dmax, out=m)
     n_thr = int(np.count_nonzero(m))
     tri_w = min(r1, F) - lo  # columns lo .. r1-1 may hold j <= k
     if tri_w > 0:
         kk = np.arange(r0, r1)[:, None]
         jj = np.arange(lo, lo + tri_w)[None, :]
         not_owned = (jj <= kk) & (jj >= own_below)
-        n_thr -= int(np.count_nonzero(m[:, :tri_w] & not_owned))
-    # horizontal local minimum, dense
-    if core.shape[1] > 2:
-        m[:, 1:-1] &= core[:, 1:-1] <= core[:, :-2]
-        m[:, 1:-1] &= core[:, 1:-1] <= core[:, 2:]
-    W = core.shape[1]
-    # clip boundaries: redo columns whose left or right neighbour is in another clip
-    for cols, side in ((first_cols, "first"), (last_cols, "last")):
-        cc = cols[(cols >= lo) & (cols < lo + W)] - lo
-        for c in cc:
-            ok = core[:, c] < dmax
-            j = c + lo
-            if not first[j] and c > 0:
-                ok &= core[:, c] <= core[:, c - 1]
-            if not last[j] and c + 1 < W:
-                ok &= core[:, c] <= core[:, c + 1]
-            m[:, c] = ok
-    ki, ci = np.nonzero(m)
+        m[:, :tri_w] &= ~not_owned
+        n_thr_owned = int(np.count_nonzero(m))
+    else:
+        n_thr_owned = n_thr
+    dense = n_thr_owned > _DENSE * m.size
+    if dense and W > 2:
+        # horizontal local minimum on every pair (clip boundaries are fixed by the sparse test)
+        t = bufs.get("tmp", core.shape[0] * (W - 2), np.bool_).reshape(core.shape[0], W - 2)
+        np.less_equal(core[:, 1:-1], core[:, :-2], out=t)
+        np.logical_and(m[:, 1:-1], t, out=m[:, 1:-1])
+        np.less_equal(core[:, 1:-1], core[:, 2:], out=t)
+        np.logical_and(m[:, 1:-1], t, out=m[:, 1:-1])
+        # the dense test compared across clip boundaries: give those columns their pairs back
+        for cols in (np.flatnonzero(first[lo:]), np.flatnonzero(last[lo:])):
+            cols = cols[(cols > 0) & (cols < W - 1)]
+            if len(cols):
+                m[:, cols] = core[:, cols] < dmax
+                if tri_w > 0:
+                    inside = cols < tri_w
+                    m[:, cols[inside]] &= ~not_owned[:, cols[inside]]
+    ki, ci = nonzero_2d(m)
     k = ki + r0
     j = ci + lo
-    own = (j > k) | (j < own_below)
-    k, j, ki, ci = k[own], j[own], ki[own], ci[own]
     s = core[ki, ci]
-    # vertical and diagonal neighbours on the survivors
-    keep = np.ones(len(k), dtype=bool)
     bi = ki + c0
-    for dk, vk in ((-1, ~first[k]), (1, ~last[k])):
-        for dj, vj in ((-1, ~first[j]), (0, np.ones(len(j), bool)), (1, ~last[j])):
-            v = vk & vj
-            if not v.any():
+    keep = np.ones(len(k), dtype=bool)
+    okk = {-1: ~first[k], 0: np.ones(len(k), bool), 1: ~last[k]}
+    okj = {-1: ~first[j], 0: np.ones(len(j), bool), 1: ~last[j]}
+    for dk in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            if dk == 0 and dj == 0:
                 continue
+            v = okk[dk] & okj[dj] & keep
             idx = np.flatnonzero(v)
-            keep[idx] &= s[idx] <= B[bi[idx] + dk, ci[idx] + dj]
-    return k[keep].astype(np.int32), j[keep].astype(np.int32), s[keep].astype(np.float32), n_thr
+            if len(idx):
+                keep[idx] = s[idx] <= B[bi[idx] + dk, ci[idx] + dj]
+    return k[keep].astype(np.int32), j[keep].astype(np.int32), s[keep].astype(np.float32), n_thr_owned
 
 
 def build_candidates(
@@ -206,8 +240,7 @@ def build_candidates(
         return Candidates(z, z, np.zeros(0, np.float32), {s: 0 for s in STAGES[:5]})
     dmax = float(-sigma * np.log(threshold)) if threshold > 0 else np.inf
     L, R = augment(X)
-    first_cols = np.flatnonzero(first)
-    last_cols = np.flatnonzero(last)
+    bufs = _Buffers()
     own_below = new_from
     rows = [(r, min(r + block_rows, F)) for r in range(new_from, F, block_rows)]
     lo_of = (lambda r0: 0) if new_from > 0 else (lambda r0: max(r0 - 1, 0))
@@ -215,7 +248,7 @@ def build_candidates(
 
     def run(rr):
         r0, r1 = rr
-        return _block(L, R, r0, r1, lo_of(r0), own_below, dmax, first, last, first_cols, last_cols)
+        return _block(L, R, r0, r1, lo_of(r0), own_below, dmax, first, last, bufs)
 
     with blas_threads(1 if workers > 1 else (os.cpu_count() or 1)):
         if workers > 1 and len(rows) > 1:
