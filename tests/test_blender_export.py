@@ -20,7 +20,7 @@ from scipy.spatial.transform import Rotation
 import engine
 from engine import quat
 from engine.bvh import writable_names
-from conftest import ROOT, corpus_file
+from conftest import ROOT, SAMPLE_ARCHIVE, corpus_file
 
 BLENDER = os.environ.get("AVATAR_BLENDER") or shutil.which("blender") or ("/usr/bin/blender" if Path("/usr/bin/blender").exists() else None)
 SCRIPTS = ROOT / "blender" / "scripts"
@@ -40,6 +40,29 @@ CORPUS = [
     "makehuman/walk1.bvh",  # Z-up, 75 joints, zero-length helper bones
     "makehuman/tpose.bvh",  # one frame, 6 channels on 143 joints
 ]
+# converted to the maximal skeleton (engine.retarget.convert, what the archive stores)
+CONVERTED = [
+    "sample:walk/walk_02_01.bvh",  # the sample archive, resampled to 30 fps
+    "converted:bvhpython_tests/test_freebvh.bvh",
+    "converted:makehuman/walk1.bvh",  # Z-up source
+]
+
+
+def motion_for(key: str) -> engine.Motion:
+    """The motion a test key names (skips when its corpus file is absent)."""
+    if key == "synthetic":
+        return synthetic_motion()
+    kind, _, rel = key.rpartition(":")
+    if kind == "sample":
+        from engine.retarget import convert
+
+        return convert(engine.load_bvh(SAMPLE_ARCHIVE / rel), fps=30.0)[0]
+    motion = engine.load_bvh(corpus_file(rel))
+    if kind == "converted":
+        from engine.retarget import convert
+
+        motion = convert(motion)[0]
+    return motion
 
 
 def run_blender(script: Path, *args: str, env: dict | None = None, timeout: float = 240) -> subprocess.CompletedProcess:
@@ -117,15 +140,15 @@ def synthetic_motion(frames: int = 90) -> engine.Motion:
 def blender_dumps(tmp_path_factory):
     """Every motion written with engine.save_bvh, imported by one Blender run."""
     out = tmp_path_factory.mktemp("blender_export")
-    motions: dict[str, engine.Motion] = {"synthetic": synthetic_motion()}
-    for rel in CORPUS:
+    motions: dict[str, engine.Motion] = {}
+    for key in ["synthetic", *CORPUS, *CONVERTED]:
         try:
-            motions[rel] = engine.load_bvh(corpus_file(rel))
+            motions[key] = motion_for(key)
         except pytest.skip.Exception:
             continue
     paths = {}
     for i, (key, m) in enumerate(motions.items()):
-        p = out / f"{i:02d}_{Path(key).stem.replace(' ', '_')}.bvh"
+        p = out / f"{i:02d}_{Path(key.rpartition(':')[2]).stem.replace(' ', '_')}.bvh"
         engine.save_bvh(m, p)
         paths[key] = p
     dump_path = out / "heads.json"
@@ -134,10 +157,10 @@ def blender_dumps(tmp_path_factory):
     return {key: (motions[key], paths[key], dumped[str(paths[key])]) for key in motions}
 
 
-@pytest.mark.parametrize("key", ["synthetic", *CORPUS])
+@pytest.mark.parametrize("key", ["synthetic", *CORPUS, *CONVERTED])
 def test_blender_import_matches_our_forward_kinematics(blender_dumps, key, record_property):
     if key not in blender_dumps:
-        corpus_file(key)  # skips with the reason
+        motion_for(key)  # skips with the reason
     motion, path, dump = blender_dumps[key]
     figures = compare_with_blender(motion, dump)
     record_property("blender_max_error", figures)
