@@ -146,6 +146,8 @@ def run(args) -> int:
     title = f"avatar play: {printable(os.path.basename(args.file))}  {motion.num_frames} frames @ {motion.fps:.4g} fps  [{graphics}]  q quits"
     os.write(out_fd, title[: _terminal_cells(out_fd)[0]].encode())
     writer = FrameWriter(out_fd, graphics, origin=(2, 1))
+    # warm up before the clock starts: the first frame compiles shaders and uploads meshes
+    renderer.render(RenderJob(fr.skeleton, fr.points[0], cam, size, floor=fr.floor))
     rendered = late = 0
     start = time.monotonic()
     next_tick = start
