@@ -292,9 +292,10 @@ class SteeringScreen(Screen):
 
     # ---- time ---------------------------------------------------------------------------
     def tick(self) -> None:
-        if self.controller is None:
-            self.ensure_controller()
-            return
+        if self.controller is None or (self.database is not None and self.database is not self.source):
+            self.ensure_controller()  # no controller yet, or the session opened another database
+            if self.controller is None:
+                return
         now = self.clock()
         due = int((now - self._t0) * self.matching.fps) - self.frames_played
         if due <= 0:
@@ -339,7 +340,8 @@ class SteeringScreen(Screen):
         w, h = viewport.pixel_size()
         centre = np.array([pos[0, 0], 0.5 * self._height, pos[0, 2]])
         self._serial += 1
-        self.render_thread.submit(viewport, RenderRequest(pos, t.parents, centre, self._height, self.camera, w, h, self._serial))
+        self.render_thread.submit(viewport, RenderRequest(pos, t.parents, centre, self._height, self.camera, w, h, self._serial,
+                                                             metres_per_unit=m.unit))
 
     def show_map(self) -> None:
         c = self.controller
