@@ -236,7 +236,7 @@ def test_avatar_play_writes_halfblock_frames_and_reports_stats(tmp_path):
     env = dict(os.environ, COLORTERM="truecolor")
     out = subprocess.run(
         [sys.executable, "-m", "avatar", "play", str(SAMPLE_ARCHIVE / "walk" / "walk_02_01.bvh"), "--graphics", "halfblock",
-         "--cells", "40x20", "--seconds", "1.0", "--loop", "--stats", str(stats)],
+         "--cells", "40x20", "--seconds", "0.6", "--loop", "--stats", str(stats)],
         cwd=ROOT, env=env, capture_output=True, timeout=60, stdin=subprocess.DEVNULL,
     )
     if b"cannot start offscreen OpenGL" in out.stderr:
