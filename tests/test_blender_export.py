@@ -22,7 +22,15 @@ from engine import quat
 from engine.bvh import writable_names
 from conftest import ROOT, SAMPLE_ARCHIVE, corpus_file
 
-BLENDER = os.environ.get("AVATAR_BLENDER") or shutil.which("blender") or ("/usr/bin/blender" if Path("/usr/bin/blender").exists() else None)
+def find_blender() -> str | None:
+    """$AVATAR_BLENDER if set (a path or a name on PATH), else `blender` on PATH, else /usr/bin/blender."""
+    wanted = os.environ.get("AVATAR_BLENDER")
+    if wanted is not None:
+        return shutil.which(wanted)
+    return shutil.which("blender") or shutil.which("/usr/bin/blender")
+
+
+BLENDER = find_blender()
 SCRIPTS = ROOT / "blender" / "scripts"
 TOLERANCE = 1e-4  # of the skeleton's size
 

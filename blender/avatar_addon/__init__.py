@@ -133,7 +133,7 @@ class IMPORT_ANIM_OT_avatar_synth(bpy.types.Operator, ImportHelper):
         )
         try:
             avatar = synth.find_avatar_command(prefs.avatar_command if prefs else "", build_info().get("avatar_command", ""))
-            synth.run_synth(avatar, opts, timeout=prefs.timeout if prefs else 600.0)
+            said = synth.run_synth(avatar, opts, timeout=prefs.timeout if prefs else 600.0)
             arm = importer.import_bvh_armature(context, out, frame_start=self.frame_start)
         except (synth.SynthError, RuntimeError) as exc:
             self.report({"ERROR"}, f"avatar: {exc}")
@@ -144,7 +144,11 @@ class IMPORT_ANIM_OT_avatar_synth(bpy.types.Operator, ImportHelper):
             return {"CANCELLED"}
         arm.name = f"{stem} seed {self.seed}"
         frames = importer.action_frame_count(arm)
-        self.report({"INFO"}, f"avatar: {frames} frames at {importer.scene_fps(context.scene):.6g} fps from {os.path.basename(database)}")
+        self.report(
+            {"INFO"},
+            f"avatar: {frames} frames at {importer.scene_fps(context.scene):.6g} fps from {os.path.basename(database)}"
+            + (f" ({said.rpartition(': ')[2]})" if said else ""),
+        )
         return {"FINISHED"}
 
 

@@ -77,7 +77,8 @@ def synth_command(avatar: list[str], opts: SynthOptions) -> list[str]:
 
 
 def run_synth(avatar: list[str], opts: SynthOptions, timeout: float | None = None) -> str:
-    """Synthesize into opts.output; return its path. Raises SynthError with the command's own words."""
+    """Synthesize into opts.output; return what the command said (its last line).
+    Raises SynthError with the command's own words."""
     if not os.path.isfile(opts.database):
         raise SynthError(f"no motion database at {opts.database!r}")
     cmd = synth_command(avatar, opts)
@@ -98,4 +99,5 @@ def run_synth(avatar: list[str], opts: SynthOptions, timeout: float | None = Non
         raise SynthError(f"`avatar synth` failed (exit {proc.returncode}): {tail}")
     if not os.path.isfile(opts.output) or os.path.getsize(opts.output) == 0:
         raise SynthError(f"`avatar synth` exited 0 but wrote no BVH at {opts.output!r}")
-    return opts.output
+    said = [ln.strip() for ln in (proc.stdout or "").splitlines() if ln.strip()]
+    return said[-1] if said else ""
