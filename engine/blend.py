@@ -151,6 +151,22 @@ def jump_offset(rotations, track: RootTrack, prev: Offset, s: int, n: int, i: in
     return Offset(x0, v0, float(h_next - hj), float((h_next - h_prev) - (hj1 - hj)))
 
 
+def jump_offsets_from_rest(rotations, track: RootTrack, i: np.ndarray, j: np.ndarray) -> list[Offset]:
+    """jump_offset for many jumps at once, each with no earlier offset still running."""
+    def p(f):
+        q = np.array(rotations[f], dtype=float)
+        q[:, 0] = track.tilt[f]
+        return q
+
+    qi, qi1, qj, qj1 = p(i), p(i + 1), p(j), p(j + 1)
+    x0 = quat.log(quat.mul(qi1, quat.conj(qj)))
+    v0 = quat.log(quat.mul(qi1, quat.conj(qi))) - quat.log(quat.mul(qj1, quat.conj(qj)))
+    h = track.height
+    h0 = h[i + 1] - h[j]
+    hv0 = (h[i + 1] - h[i]) - (h[j + 1] - h[j])
+    return [Offset(x0[k], v0[k], float(h0[k]), float(hv0[k])) for k in range(len(i))]
+
+
 def render(rotations: np.ndarray, track: RootTrack, path: np.ndarray, blend_frames: int, position=None, facing=None):
     """Output local rotations (n, J, 4) and root positions (n, 3) along a frame path, blended."""
     path = np.asarray(path, dtype=np.int64)
@@ -162,12 +178,15 @@ def render(rotations: np.ndarray, track: RootTrack, path: np.ndarray, blend_fram
     height = track.height[path].copy()
     jumps = np.flatnonzero(path[1:] != path[:-1] + 1) + 1  # output index of each jump's target
     if len(jumps) and blend_frames > 0:
-        offs = []
-        off, t_prev = Offset.none(J), -(10**9)
-        for t in jumps:
-            off = jump_offset(rotations, track, off, int(min(t - t_prev, 10**6)), blend_frames, int(path[t - 1]), int(path[t]))
-            offs.append(off)
-            t_prev = t
+        gap = np.diff(np.concatenate(([-(10**6)], jumps)))
+        alone = gap > blend_frames  # the previous offset has ended, at t and at t - 1
+        offs: list = [None] * len(jumps)
+        idx = np.flatnonzero(alone)
+        for k, o in zip(idx, jump_offsets_from_rest(rotations, track, path[jumps[idx] - 1], path[jumps[idx]])):
+            offs[k] = o
+        for k in np.flatnonzero(~alone):  # inside the previous blend: in order
+            t = int(jumps[k])
+            offs[k] = jump_offset(rotations, track, offs[k - 1], int(gap[k]), blend_frames, int(path[t - 1]), int(path[t]))
         X0 = np.stack([o.x0 for o in offs])
         V0 = np.stack([o.v0 for o in offs])
         H0 = np.array([[o.h0] for o in offs])

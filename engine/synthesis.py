@@ -5,7 +5,7 @@ proportional to its weight (engine.motion_graph.Graph: 1 for the natural success
 exp(-D / sigma) for a jump). Only frames of the graph (the largest SCC, or frames that can
 reach a cycle in future_cost mode) are ever entered, so a walk never dead-ends; jumps never
 land on the current frame or near it, so no frame is shown twice in a row. `min_dwell`
-(default: the blend window) makes the walk follow the clip for that many frames after a jump
+(default: the blend window + 1) makes the walk follow the clip for that many frames after a jump
 before it may jump again (0 gives the pure process); a frame whose natural successor is not
 in the graph jumps regardless.
 
@@ -30,6 +30,11 @@ from .database import Database
 def _blend_frames(db: Database, blend_time: float | None = None) -> int:
     t = db.settings.blend_time if blend_time is None else blend_time
     return max(0, int(round(t * db.settings.fps)))
+
+
+def _default_dwell(db: Database, blend_time: float | None = None) -> int:
+    """Frames a walk follows its clip after a jump: the blend window and one frame."""
+    return _blend_frames(db, blend_time) + 1
 
 
 class _Tables:
@@ -87,7 +92,7 @@ def random_walk(db: Database, frames: int, seed: int = 0, start: int | None = No
     """(frames,) database frames of a seeded random walk (see the module docstring)."""
     T = _tables(db)
     rng = np.random.default_rng(seed)
-    dwell = _blend_frames(db) if min_dwell is None else int(min_dwell)
+    dwell = _default_dwell(db) if min_dwell is None else int(min_dwell)
     f = _start(T, rng, start)
     us = rng.random(max(frames - 1, 0)).tolist()
     out = [f]
@@ -222,7 +227,7 @@ class Walker:
         self._track = _track(db)
         self._rng = np.random.default_rng(seed)
         self._n = _blend_frames(db, blend_time)
-        self._dwell = self._n if min_dwell is None else int(min_dwell)
+        self._dwell = _default_dwell(db, blend_time) if min_dwell is None else int(min_dwell)
         self.frame = _start(self._T, self._rng, start)
         self.position = self._track.ground[self.frame].copy()
         self.facing = float(self._track.yaw[self.frame])
@@ -278,14 +283,17 @@ class Walker:
 
 # ---- quality --------------------------------------------------------------------------------
 def angular_velocity_jumps(rotations: np.ndarray, fps: float, joints: np.ndarray) -> np.ndarray:
-    """(F,) change of joint-angle velocity into each frame, rad/s: ||omega_t - omega_{t-1}||
-    over `joints`, omega_t = log(q_{t-1}^-1 q_t) * fps (0 for the first two frames)."""
-    q = np.asarray(rotations, dtype=float)[:, joints]
-    out = np.zeros(len(q))
-    if len(q) < 3:
+    """(..., F) change of joint-angle velocity into each frame, rad/s: ||omega_t - omega_{t-1}||
+    over `joints`, omega_t = log(q_{t-1}^-1 q_t) * fps (0 for the first two frames).
+    rotations (..., F, J, 4)."""
+    q = np.asarray(rotations, dtype=float)[..., joints, :]
+    F = q.shape[-3]
+    out = np.zeros(q.shape[:-2])
+    if F < 3:
         return out
-    w = quat.log(quat.mul(quat.conj(q[:-1]), q[1:])) * fps
-    out[2:] = np.linalg.norm((w[1:] - w[:-1]).reshape(len(w) - 1, -1), axis=1)
+    w = quat.log(quat.mul(quat.conj(q[..., :-1, :, :]), q[..., 1:, :, :])) * fps
+    d = w[..., 1:, :, :] - w[..., :-1, :, :]
+    out[..., 2:] = np.sqrt((d * d).sum(axis=(-1, -2)))
     return out
 
 
@@ -314,8 +322,7 @@ def measure_quality(db: Database, frames: int = 3000, seed: int = 0) -> dict:
     if ok.any():
         i, j = g.src[ok], g.dst[ok]
         seq = np.stack((i - 1, i, j, np.minimum(j + 1, db.num_frames - 1)), axis=1)
-        raw = np.array([angular_velocity_jumps(db.rotations[s], fps, joints)[2:].max() for s in seq[: min(len(seq), 5000)]])
-        # (unblended: the cut between i and j, frames i-1, i, j, j+1)
+        raw = angular_velocity_jumps(db.rotations[seq[:20000]], fps, joints)[:, 2:].max(axis=1)  # unblended cuts
         out.update(raw_transition_jump_p50=float(np.median(raw)), raw_transition_jump_p99=float(np.percentile(raw, 99)),
                    raw_transitions_within_natural_p99=float(np.mean(raw <= p99)))
     if len(g.src) == 0 or not g.alive.any():
