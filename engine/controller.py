@@ -147,6 +147,8 @@ class SteeringController:
         self.offset_v = np.zeros((J, 3))
         self.height_x = 0.0
         self.height_v = 0.0
+        self.sway_x = np.zeros(2)  # offset of the hips' sway (character space), blended like the joints
+        self.sway_v = np.zeros(2)
         self.frames_since_search = 0
         self.force_search = True
         self.path: Path | None = None
@@ -214,6 +216,7 @@ class SteeringController:
         self.offset_x, self.offset_v = _decay(self.offset_x, self.offset_v, s.blend_halflife, dt)
         self.height_x, self.height_v = _decay(np.array(self.height_x), np.array(self.height_v), s.blend_halflife, dt)
         self.height_x, self.height_v = float(self.height_x), float(self.height_v)
+        self.sway_x, self.sway_v = _decay(self.sway_x, self.sway_v, s.blend_halflife, dt)
         self._last_searched, self._last_jumped = searched, jumped
         return pose
 
@@ -335,6 +338,11 @@ class SteeringController:
         v_src = (h[src] - h[src - 1]) * db.fps if src > db.range_starts[db.clip_of[src]] else 0.0
         v_dst = (h[dst] - h[dst - 1]) * db.fps if dst > db.range_starts[db.clip_of[dst]] else 0.0
         self.height_v += v_src - v_dst
+        o = db.hips_offset
+        self.sway_x = self.sway_x + o[src] - o[dst]
+        w_src = (o[src] - o[src - 1]) * db.fps if src > db.range_starts[db.clip_of[src]] else np.zeros(2)
+        w_dst = (o[dst] - o[dst - 1]) * db.fps if dst > db.range_starts[db.clip_of[dst]] else np.zeros(2)
+        self.sway_v = self.sway_v + w_src - w_dst
 
     def _advance_root(self, nxt: int, jumped: bool) -> None:
         """Move the character by the root motion of the frame it now plays."""
@@ -389,7 +397,8 @@ class SteeringController:
         rot = quat.mul(quat.exp(self.offset_x), rot)
         rot[0] = quat.mul(quat.from_yaw(self.heading), rot[0])
         rot = quat.normalize(rot)
-        root = np.array([self.position[0], db.hips_height[f] + self.height_x, self.position[1]]) / db.unit
+        xz = self.position + rotate_ground(db.hips_offset[f] + self.sway_x, self.heading)
+        root = np.array([xz[0], db.hips_height[f] + self.height_x, xz[1]]) / db.unit
         return rot, root
 
 

@@ -171,7 +171,8 @@ class MatchingDatabase:
     """Frames of several clips, one after another, with their matching features.
 
     rotations (N, J, 4) local; hips_height (N,); hips_relative (N, 4) the hips' world
-    rotation in character space; ground (N, 2); heading (N,); angular_velocity (N, J, 3)
+    rotation in character space; ground (N, 2) smoothed hips ground track and heading (N,)
+    smoothed facing, metres and radians (hips_offset: the hips' sway off that track); angular_velocity (N, J, 3)
     of local rotations (rad/s); range_starts / range_stops per clip; features (N, D)
     normalised; offset, scale (D,); searchable (N,) frames a search may jump to.
     """
@@ -192,6 +193,7 @@ class MatchingDatabase:
     offset: np.ndarray
     scale: np.ndarray
     searchable: np.ndarray
+    hips_offset: np.ndarray  # (N, 2) the hips' ground position relative to `ground`, in character space (the sway)
     weights: MatchingWeights = field(default_factory=MatchingWeights)
     unit: float = 1.0
 
@@ -253,7 +255,7 @@ def database_build_matching_features(
             clips.append((name + " (mirrored)", mirror_motion(m), True))
     if not clips:
         raise ValueError("motion matching needs clips of at least 4 frames")
-    rot, height, rel, grd, hdg, angv, raw, starts, stops, mir = [], [], [], [], [], [], [], [], [], []
+    rot, height, rel, grd, hdg, angv, raw, starts, stops, mir, sway = [], [], [], [], [], [], [], [], [], [], []
     at = 0
     skip_end = max(1, int(round(ignore_end_s * fps)))
     searchable = []
@@ -266,6 +268,7 @@ def database_build_matching_features(
         rel.append(quat.mul(quat.from_yaw(-h), r[:, joints.hips]))
         grd.append(g)
         hdg.append(h)
+        sway.append(rotate_ground(pos[:, joints.hips][:, [0, 2]] - g, -h))
         w = np.zeros(r.shape[:2] + (3,))
         w[1:] = quat.log(quat.mul(r[1:], quat.conj(r[:-1]))) * fps
         w[0] = w[1]
@@ -298,6 +301,7 @@ def database_build_matching_features(
         offset=offset,
         scale=scale,
         searchable=np.concatenate(searchable),
+        hips_offset=np.concatenate(sway),
         weights=weights,
         unit=float(unit),
     )

@@ -212,3 +212,29 @@ def test_steering_screen_answers_keys_within_a_quarter_second():
 
 def _wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def test_without_jumps_or_corrections_a_clip_replays_exactly(db):
+    """Root handling: carrying on through a clip reproduces it up to one rigid ground motion."""
+    from engine.controller import ControllerSettings, _record
+    from engine.matching import rotate_yaw3
+
+    clip = 2  # clips alternate original and mirror: this is the second file's original
+    assert not db.mirrored[clip]
+    a, b = int(db.range_starts[clip]), int(db.range_stops[clip])
+    settings = ControllerSettings(transition_cost=1e9, max_adjust_turn=0.0)
+    ctrl = SteeringController(db, settings, start_frame=a, position=(5.0, -2.0), heading=1.0)
+    run = _record(ctrl, b - a - 1)
+    assert run.jumps == 0 and list(run.frames) == list(range(a + 1, b))
+    motions, _, unit = archive_clips("walk", "run")
+    out = run.motion.positions() * db.unit
+    ref = motions[clip // 2].positions()[1 : b - a] * unit
+    j = MatchingJoints.of(run.motion.names)
+
+    def body_frame(p):  # each pose seen from its own hips, facing +Z
+        return rotate_yaw3(p - p[:, :1] * [1, 0, 1], -facing_heading(p, j)[:, None])
+
+    np.testing.assert_allclose(body_frame(out), body_frame(ref), atol=1e-6)
+    # the ground track is the clip's, turned and moved once: same step lengths
+    step = lambda p: np.linalg.norm(np.diff(p[:, 0, [0, 2]], axis=0), axis=1)  # noqa: E731
+    np.testing.assert_allclose(step(out), step(ref), atol=1e-6)
