@@ -298,3 +298,23 @@ def test_avatar_render_command_writes_png_and_gif(service, tmp_path, capsys):
     assert main(["render", str(bvh), "-o", str(tmp_path / "a.jpg")]) == 2
     assert main(["render", str(bvh), "-o", str(tmp_path / "b.png"), "--camera", "zoom=2"]) == 2
     assert "unknown camera setting" in capsys.readouterr().err
+
+
+def test_camera_pan_zoom_and_orbit_move_the_projection_as_promised():
+    """Pure numpy: no renderer needed."""
+    from engine.render.camera import Camera, camera_orbit, camera_pan, camera_zoom, project
+
+    W, H = 200, 100
+    cam = Camera(yaw=0, pitch=0, distance=5, target=(1.0, 1.0, -2.0), track=False)
+    centre = np.array(cam.target)
+    assert np.allclose(project(centre, cam, W, H)[0], (W / 2, H / 2))
+    panned = camera_pan(cam, 0.1, -0.2)  # view moves right and down: the old centre goes left and up
+    assert np.allclose(project(centre, panned, W, H)[0], (W / 2 - 0.1 * H, H / 2 - 0.2 * H))
+    side = centre + (0.5, 0.0, 0.0)
+    off = project(side, cam, W, H)[0][0] - W / 2
+    assert off > 0  # +X (the character's left, facing the camera) is on screen right at yaw 0
+    assert np.isclose(project(side, camera_zoom(cam, 2.0), W, H)[0][0] - W / 2, 2 * off)
+    turned = camera_orbit(cam, 90.0)
+    assert project(centre + (0.0, 0.0, -0.5), turned, W, H)[0][0] > W / 2 + 1
+    assert np.isclose(project(side, turned, W, H)[0][0], W / 2)
+    assert camera_orbit(cam, 0, 200).pitch == 89.0
