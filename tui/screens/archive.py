@@ -58,7 +58,11 @@ class ArchiveScreen(Screen):
         counts: dict[str, int] = {}
         for r in rows:
             counts[r.status] = counts.get(r.status, 0) + 1
-        text = Text(f"{printable(str(self.root))}\n", style="bold")
+        try:
+            shown = self.root.relative_to(Path.cwd()) if self.root != Path.cwd() else Path(".")
+        except ValueError:
+            shown = self.root
+        text = Text(f"{printable(str(shown))}\n", style="bold")
         text.append(f"{len(rows)} clips  " + "  ".join(f"{k} {v}" for k, v in sorted(counts.items())))
         if source:
             text.append(f"\nfrom the {source}")

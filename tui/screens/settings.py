@@ -16,11 +16,9 @@ class SettingsScreen(ModalScreen[dict | None]):
     DEFAULT_CSS = """
     SettingsScreen { align: center middle; }
     SettingsScreen > Vertical { width: 84; height: auto; max-height: 90%; border: thick $accent; background: $surface; padding: 0 1; }
-    SettingsScreen Grid { grid-size: 3; grid-columns: 24 22 1fr; grid-rows: 3; height: auto; }
-    SettingsScreen Label { padding: 1 0 0 0; }
-    SettingsScreen .error { color: $error; padding: 1 0 0 1; }
-    SettingsScreen .hint { color: $text-muted; padding: 1 0 0 1; }
-    SettingsScreen #buttons { height: 3; }
+    SettingsScreen Grid { grid-size: 3; grid-columns: 24 16 1fr; grid-rows: 1; grid-gutter: 1 0; height: auto; margin: 1 0; }
+    SettingsScreen .error { color: $error; padding: 0 0 0 1; }
+    SettingsScreen .hint { color: $text-muted; padding: 0 0 0 1; }
     """
     BINDINGS = [Binding("escape", "close", "Cancel"), Binding("ctrl+s", "apply", "Rebuild")]
 
@@ -34,9 +32,9 @@ class SettingsScreen(ModalScreen[dict | None]):
             with Grid():
                 for f in FIELDS:
                     yield Label(f.label)
-                    yield Input(self.values.get(f.name, f.default), id=f"field-{f.name}")
+                    yield Input(self.values.get(f.name, f.default), id=f"field-{f.name}", compact=True)
                     yield Static(f.help, id=f"msg-{f.name}", classes="hint", markup=False)
-            yield Button("Rebuild", id="apply", variant="primary")
+            yield Button("Rebuild", id="apply", variant="primary", compact=True)
 
     def texts(self) -> dict[str, str]:
         return {f.name: self.query_one(f"#field-{f.name}", Input).value for f in FIELDS}

@@ -1,0 +1,94 @@
+"""Snapshot tests of the main screens: the screen's text (tui.screenshot.screen_text) at a
+fixed size, on a fixed archive, with a ManualClock and the numpy stick-figure renderer, so
+the content is stable. Compared with tests/snapshots/tui_*.txt; after an intended change
+of the layout, regenerate them with AVATAR_UPDATE_SNAPSHOTS=1 and review the diff."""
+
+from __future__ import annotations
+
+import asyncio
+import difflib
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+from conftest import ROOT, SAMPLE_ARCHIVE
+
+from tui.app import AvatarApp
+from tui.clock import ManualClock
+from tui.screenshot import screen_text
+
+SNAPSHOTS = ROOT / "tests" / "snapshots"
+SIZE = (110, 30)
+
+
+def check(name: str, text: str, root: Path) -> None:
+    text = text.replace(str(root), "ARCHIVE") + "\n"
+    path = SNAPSHOTS / f"tui_{name}.txt"
+    if os.environ.get("AVATAR_UPDATE_SNAPSHOTS") or not path.exists():
+        SNAPSHOTS.mkdir(exist_ok=True)
+        path.write_text(text)
+        if not os.environ.get("AVATAR_UPDATE_SNAPSHOTS"):
+            pytest.fail(f"{path} was missing; written now: review and commit it")
+        return
+    expected = path.read_text()
+    if text != expected:
+        diff = "\n".join(difflib.unified_diff(expected.splitlines(), text.splitlines(), "expected", "now", lineterm=""))
+        pytest.fail(f"screen {name} differs from {path}:\n{diff}")
+
+
+@pytest.fixture(scope="module")
+def archive(tmp_path_factory):
+    root = tmp_path_factory.mktemp("snap") / "archive"
+    for cat, name in (("walk", "walk_02_01.bvh"), ("run", "run_09_01.bvh"), ("jump", "jump_balance_02_04.bvh")):
+        (root / cat).mkdir(parents=True)
+        shutil.copy(SAMPLE_ARCHIVE / cat / name, root / cat / name)
+    (root / "walk" / "broken.bvh").write_text("HIERARCHY\nROOT Hips\n")
+    return root
+
+
+async def settled(pilot, app) -> str:
+    """The screen's text once it stops changing and the footer is drawn."""
+    last = None
+    for _ in range(100):
+        await pilot.pause(0.1)
+        text = screen_text(app)
+        if text == last and text.splitlines()[-1].strip():
+            return text
+        last = text
+    return last
+
+
+async def until(pilot, predicate, seconds=10.0):
+    for _ in range(int(seconds / 0.05)):
+        if predicate():
+            return True
+        await pilot.pause(0.05)
+    return predicate()
+
+
+def test_snapshots_of_archive_player_settings_and_help(archive, monkeypatch):
+    monkeypatch.chdir(archive.parent)  # the archive screen names the folder relative to here
+    clock = ManualClock()
+
+    async def run():
+        # the folder view (no index): the same rows whatever the daemon's version does
+        app = AvatarApp(archive, clock=clock, start_daemon=False, default_database=False, renderer="sketch")
+        async with app.run_test(size=SIZE) as pilot:
+            assert await until(pilot, lambda: len(app.entries) == 4)
+            check("archive", await settled(pilot, app), archive)
+            table = app.screen.query_one("ClipTable")
+            table.move_cursor(row=[r.name for r in app.entries].index("walk_02_01"))
+            await pilot.press("enter")
+            assert await until(pilot, lambda: type(app.screen).__name__ == "PlayerScreen" and app.screen.query("PlayerView"))
+            view = app.screen.view
+            clock.advance(1.25)
+            assert await until(pilot, lambda: view.frame == 150)
+            await pilot.press("space", "left", "left")
+            check("player", await settled(pilot, app), archive)
+            await pilot.press("d", "e")
+            check("settings", await settled(pilot, app), archive)
+            await pilot.press("escape", "question_mark")
+            check("help", await settled(pilot, app), archive)
+
+    asyncio.run(run())
