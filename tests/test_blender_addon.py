@@ -119,6 +119,7 @@ def addon_report(tmp_path_factory):
     bad.write_text("this is not a motion database\n")
     runs = {
         "synth": {"filepath": str(db), "frames": FRAMES, "seed": 7, "bvh_path": str(work / "synth_seed7.bvh")},
+        "later": {"filepath": str(db), "frames": 30, "seed": 2, "start": 3, "min_dwell": 10, "frame_start": 5},
         "missing": {"filepath": str(work / "missing.avdb"), "frames": 10, "seed": 1},
         "garbage": {"filepath": str(bad), "frames": 10, "seed": 1},
         "no_command": {"filepath": str(db), "frames": 10, "seed": 1, "_avatar_command": str(work / "no-such-avatar")},
@@ -166,6 +167,16 @@ def test_operator_imports_the_synthesized_motion_as_an_armature(addon_report):
     dump = {"frames": len(arm["keyed_frames"]), "frame_start": run["frame_start"], "frame_end": run["frame_end"]}
     dump.update(names=arm["names"], heads=arm["heads"], fps=run["fps"], fps_base=run["fps_base"])
     compare_with_blender(motion, dump)
+
+
+@blender_test
+def test_operator_options_reach_synthesis_and_the_scene(addon_report):
+    """--start, --min-dwell and a start frame: the action and the scene begin at frame 5."""
+    run = addon_report["runs"]["later"]
+    assert "error" not in run, run["error"]
+    [arm] = run["armatures"]
+    assert arm["keyed_frames"] == [float(f) for f in range(5, 35)]
+    assert (run["frame_start"], run["frame_end"]) == (5, 34)
 
 
 @blender_test

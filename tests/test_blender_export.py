@@ -159,10 +159,14 @@ def blender_dumps(tmp_path_factory):
         p = out / f"{i:02d}_{Path(key.rpartition(':')[2]).stem.replace(' ', '_')}.bvh"
         engine.save_bvh(m, p)
         paths[key] = p
+    not_bvh = out / "not_a_bvh.bvh"
+    not_bvh.write_text("NOT A HIERARCHY\nMOTION\nFrames: 1\nFrame Time: 0.1\n1 2 3\n")
     dump_path = out / "heads.json"
-    run_blender(SCRIPTS / "dump_bone_heads.py", str(dump_path), *map(str, paths.values()))
+    run_blender(SCRIPTS / "dump_bone_heads.py", str(dump_path), *map(str, paths.values()), str(not_bvh))
     dumped = json.loads(dump_path.read_text())["files"]
-    return {key: (motions[key], paths[key], dumped[str(paths[key])]) for key in motions}
+    result = {key: (motions[key], paths[key], dumped[str(paths[key])]) for key in motions}
+    result["not a bvh"] = (None, not_bvh, dumped[str(not_bvh)])
+    return result
 
 
 @pytest.mark.parametrize("key", ["synthetic", *CORPUS, *CONVERTED])
@@ -177,6 +181,13 @@ def test_blender_import_matches_our_forward_kinematics(blender_dumps, key, recor
     assert again.num_frames == motion.num_frames
     same = [again.index(n) for n in motion.names]
     assert np.abs(again.positions()[:, same] - motion.positions()).max() <= 1e-6 * motion.size
+
+
+def test_a_file_blender_cannot_read_is_a_readable_error(blender_dumps):
+    """The add-on's import step turns the importer's bare exceptions into one RuntimeError."""
+    _, _, dump = blender_dumps["not a bvh"]
+    assert dump["error"].startswith("RuntimeError: Blender's BVH importer cannot read")
+    assert "This is not a BVH file" in dump["error"]  # the importer's own words
 
 
 def test_comparison_can_fail(blender_dumps):
