@@ -171,3 +171,30 @@ def test_settings_form_validates_and_escape_closes(indexed_archive):
             assert app.session.settings["sigma"] == "0"  # unchanged: the form was cancelled
 
     asyncio.run(run())
+
+
+def test_convert_from_the_command_palette_writes_a_maximal_skeleton_bvh(indexed_archive, tmp_path):
+    import engine
+
+    out = tmp_path / "converted.bvh"
+
+    async def run():
+        app = new_app(indexed_archive)
+        async with app.run_test(size=(100, 30)) as pilot:
+            assert await until(pilot, lambda: len(app.entries) == 3)
+            app.screen.query_one("ClipTable").move_cursor(row=[r.category for r in app.entries].index("run"))
+            await pilot.press("ctrl+p")
+            await pilot.pause(0.2)
+            await pilot.press(*"convert a file")
+            await pilot.pause(0.5)
+            await pilot.press("enter")
+            assert await until(pilot, lambda: type(app.screen).__name__ == "AskDialog")
+            app.screen.query_one("#answer").value = str(out)
+            await pilot.press("enter")
+            assert await until(pilot, lambda: out.is_file() and app.last_conversion is not None)
+
+    asyncio.run(run())
+    source = engine.load_bvh(SAMPLE_ARCHIVE / "run" / "run_09_01.bvh")
+    converted = engine.load_bvh(out)
+    assert converted.num_frames == source.num_frames
+    assert converted.names != source.names  # canonical joint names of the maximal skeleton

@@ -71,6 +71,7 @@ class AvatarApp(App):
         self.render_thread = RenderThread(prefer=renderer)
         self.daemon_process = None
         self.session = None  # tui.session.DatabaseSession, created on mount
+        self.last_conversion = None  # (path written, MappingReport)
         self.sub_title = printable(str(self.archive_root))
 
     # ---- lifecycle ---------------------------------------------------------------
@@ -205,6 +206,6 @@ class AvatarApp(App):
         except Exception as exc:
             self.call_from_thread(self.notify, printable(f"{type(exc).__name__}: {exc}"), title="Convert failed", severity="error")
             return
-        summary = getattr(report, "summary", None)
-        text = summary() if callable(summary) else ""
-        self.call_from_thread(self.notify, printable(f"wrote {target} {text}"), title="Converted")
+        text = f"{getattr(report, 'convention', '?')} skeleton, {len(getattr(report, 'mapping', {}))} joints mapped"
+        self.last_conversion = (target, report)
+        self.call_from_thread(self.notify, printable(f"wrote {target}: {text}"), title="Converted")
