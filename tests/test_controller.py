@@ -17,8 +17,13 @@ from engine.paths import circle_path, path_deviation, path_from_points
 
 
 @pytest.fixture(scope="module")
-def db():
-    motions, names, unit = archive_clips("walk", "run")
+def clips():
+    return archive_clips("walk", "run")
+
+
+@pytest.fixture(scope="module")
+def db(clips):
+    motions, names, unit = clips
     return database_build_matching_features(motions, names, unit=unit)
 
 
@@ -214,7 +219,7 @@ def _wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
-def test_without_jumps_or_corrections_a_clip_replays_exactly(db):
+def test_without_jumps_or_corrections_a_clip_replays_exactly(db, clips):
     """Root handling: carrying on through a clip reproduces it up to one rigid ground motion."""
     from engine.controller import ControllerSettings, _record
     from engine.matching import rotate_yaw3
@@ -226,7 +231,7 @@ def test_without_jumps_or_corrections_a_clip_replays_exactly(db):
     ctrl = SteeringController(db, settings, start_frame=a, position=(5.0, -2.0), heading=1.0)
     run = _record(ctrl, b - a - 1)
     assert run.jumps == 0 and list(run.frames) == list(range(a + 1, b))
-    motions, _, unit = archive_clips("walk", "run")
+    motions, _, unit = clips
     out = run.motion.positions() * db.unit
     ref = motions[clip // 2].positions()[1 : b - a] * unit
     j = MatchingJoints.of(run.motion.names)
