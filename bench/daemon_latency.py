@@ -45,7 +45,7 @@ def in_process(path: Path, out: Path) -> float:
     return time.perf_counter() - t0
 
 
-def wait_until(cond, timeout=60.0, interval=0.002):
+def wait_until(cond, timeout=60.0, interval=0.01):
     deadline = time.perf_counter() + timeout
     while time.perf_counter() < deadline:
         if cond():

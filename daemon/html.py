@@ -165,6 +165,9 @@ class Debouncer:
         now = self.clock()
         return now - self.last >= self.quiet or now - self.first >= self.longest
 
+    def pending(self) -> bool:
+        return self.first is not None
+
     def done(self) -> None:
         self.first = self.last = None
 

@@ -15,7 +15,6 @@ import hashlib
 import os
 import sqlite3
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from engine import archive
@@ -85,32 +84,46 @@ def _collect_garbage(conn: sqlite3.Connection, root: bytes, sha: str | None) -> 
                 pass
 
 
+def _promote_duplicate(conn: sqlite3.Connection, root: bytes, old: Entry) -> None:
+    """`old` no longer holds its content (removed, or rewritten): a duplicate takes over.
+    Call inside a write transaction."""
+    if old.status not in ("ok", "error"):
+        return
+    for dup in archive.entries_with_sha256(conn, old.sha256):
+        if dup.status == "duplicate" and dup.path_bytes != old.path_bytes and _matches(root, dup):
+            archive.put_entry(conn, replace(old, path=dup.path, category=dup.category, path_bytes=dup.path_bytes,
+                                            size=dup.size, mtime_ns=dup.mtime_ns, created_at=dup.created_at))
+            conn.execute("UPDATE entries SET duplicate_of = ? WHERE duplicate_of = ? AND sha256 = ?",
+                         (dup.path, old.path, old.sha256))
+            return
+
+
+def _matches(root: bytes, e: Entry) -> bool:
+    """The entry's file is still there with the size and mtime it was indexed with."""
+    return stability.signature_of(_abs(root, e.path_bytes)) == stability.Signature(e.size, e.mtime_ns)
+
+
 def _remove(conn: sqlite3.Connection, root: bytes, rel: bytes) -> Entry | None:
     """Drop `rel`'s entry; a duplicate of it takes over as the holder of its content."""
     with archive.write_transaction(conn):
         old = archive.remove_entry(conn, rel)
-        if old is not None and old.status in ("ok", "error"):
-            for dup in archive.entries_with_sha256(conn, old.sha256):
-                if dup.status == "duplicate" and os.path.isfile(_abs(root, dup.path_bytes)):
-                    archive.put_entry(conn, replace(old, path=dup.path, category=dup.category,
-                                                    path_bytes=dup.path_bytes, size=dup.size,
-                                                    mtime_ns=dup.mtime_ns, created_at=dup.created_at))
-                    conn.execute("UPDATE entries SET duplicate_of = ? WHERE duplicate_of = ?", (dup.path, old.path))
-                    break
+        if old is not None:
+            _promote_duplicate(conn, root, old)
     if old is not None:
         _collect_garbage(conn, root, old.sha256)
     return old
 
 
 def _holder(conn: sqlite3.Connection, root: bytes, sha: str, rel: bytes) -> tuple[Entry | None, Entry | None]:
-    """(an entry elsewhere holding this content whose file still exists, one whose file is gone)."""
+    """(an entry elsewhere holding this content whose file is unchanged, one whose file is gone).
+    A holder whose file changed since is neither: its own re-ingest will sort it out."""
     alive = vanished = None
     for e in archive.entries_with_sha256(conn, sha):
         if e.path_bytes == rel or e.status not in ("ok", "error"):
             continue
-        if os.path.isfile(_abs(root, e.path_bytes)):
+        if _matches(root, e):
             alive = alive or e
-        else:
+        elif not os.path.lexists(_abs(root, e.path_bytes)):
             vanished = vanished or e
     return alive, vanished
 
@@ -132,12 +145,11 @@ def is_up_to_date(root: bytes, entry: Entry | None, sig: stability.Signature | N
 
 def ingest_file(path: str | bytes | os.PathLike, archive_root: str | os.PathLike, *,
                 conn: sqlite3.Connection | None = None, limits: worker.Limits = worker.Limits(),
-                quiet: float = stability.DEFAULT_QUIET,
-                on_recorded: Callable[[Entry], None] | None = None) -> IngestResult:
+                quiet: float = stability.DEFAULT_QUIET) -> IngestResult:
     """Bring the index in line with the file at `path` (absolute, or relative to the archive).
 
     `quiet`: seconds the file must stay unchanged first (0 when the caller already waited).
-    `on_recorded(entry)`: called once the entry is committed, before the thumbnail is tried.
+    Thumbnails are a separate step (`make_thumbnail`), so a renderer never delays an ingest.
     """
     t0 = time.perf_counter()
     root = os.path.abspath(os.fsencode(archive_root))
@@ -149,13 +161,13 @@ def ingest_file(path: str | bytes | os.PathLike, archive_root: str | os.PathLike
     if own:
         conn = archive.open_index(archive_root)
     try:
-        return _ingest(conn, root, rel, shown, limits, quiet, on_recorded, t0)
+        return _ingest(conn, root, rel, shown, limits, quiet, t0)
     finally:
         if own:
             conn.close()
 
 
-def _ingest(conn, root, rel, shown, limits, quiet, on_recorded, t0) -> IngestResult:
+def _ingest(conn, root, rel, shown, limits, quiet, t0) -> IngestResult:
     full = _abs(root, rel)
     took = lambda: time.perf_counter() - t0  # noqa: E731
     sig = stability.wait_until_stable(full, quiet) if quiet > 0 else stability.signature_of(full)
@@ -176,8 +188,6 @@ def _ingest(conn, root, rel, shown, limits, quiet, on_recorded, t0) -> IngestRes
     def finish(entry: Entry, action: str) -> IngestResult:
         if old_sha != sha:
             _collect_garbage(conn, root, old_sha)
-        if on_recorded is not None:
-            on_recorded(entry)
         return IngestResult(shown, action, entry, took())
 
     if existing is not None and existing.sha256 == sha and existing.status in FINAL and is_up_to_date(
@@ -203,48 +213,31 @@ def _ingest(conn, root, rel, shown, limits, quiet, on_recorded, t0) -> IngestRes
                                       created_at=existing.created_at if existing else 0.0)
             archive.put_entry(conn, entry)
             action = None
+        if existing is not None and existing.sha256 != sha:
+            _promote_duplicate(conn, root, existing)  # this path no longer holds its old content
     if action is not None:
         return finish(archive.get_entry(conn, rel) or entry, action)
 
     # parse and convert in a worker process
-    for sub in ("converted", "thumbs"):
-        os.makedirs(os.path.join(root, archive.DATA_DIR.encode(), sub.encode()), exist_ok=True)
-    converted_out = os.fsdecode(_abs(root, converted_rel(sha)))
+    os.makedirs(os.path.join(root, archive.DATA_DIR.encode(), b"converted"), exist_ok=True)
+    result = worker.parse_and_convert(full, os.fsdecode(_abs(root, converted_rel(sha))), limits)
     thumb_rel = thumbnail_rel(sha)
-    have_thumb = os.path.isfile(_abs(root, thumb_rel))
-    recorded: list[Entry] = []
-
-    def record(result: worker.ParseResult) -> None:
-        with archive.write_transaction(conn):
-            alive, _ = _holder(conn, root, sha, rel)  # another ingest may have finished the same content
-            if alive is not None:
-                entry = _duplicate_of(alive, rel, sig)
-            else:
-                entry = archive.new_entry(
-                    rel, "ok" if result.error is None else "error", error=result.error, sha256=sha,
-                    size=sig.size, mtime_ns=sig.mtime_ns, frames=result.frames, joints=result.joints,
-                    fps=result.fps, duration=result.duration, convention=result.convention,
-                    converted_path=converted_rel(sha) if result.converted else None,
-                    thumbnail_path=thumb_rel if (have_thumb and result.converted) else None,
-                    warnings=result.warnings, ingest_seconds=took(),
-                    created_at=existing.created_at if existing else 0.0)
-            archive.put_entry(conn, entry)
-        recorded.append(archive.get_entry(conn, rel) or entry)
-        if on_recorded is not None:
-            on_recorded(recorded[-1])
-
-    _, thumb = worker.parse_and_convert(full, converted_out, None if have_thumb else os.fsdecode(_abs(root, thumb_rel)),
-                                        limits, on_parsed=record)
-    if not recorded:  # the worker failed before reporting (record() is always called otherwise)
-        raise AssertionError("worker returned without a result")
-    entry = recorded[-1]
-    if thumb is not None and thumb.ok:
-        with archive.write_transaction(conn):
-            archive.set_thumbnail(conn, sha, thumb_rel)
-        entry = archive.get_entry(conn, rel) or entry
-    if old_sha != sha:
-        _collect_garbage(conn, root, old_sha)
-    return IngestResult(shown, "duplicate" if entry.status == "duplicate" else entry.status, entry, took())
+    have_thumb = result.error is None and os.path.isfile(_abs(root, thumb_rel))
+    with archive.write_transaction(conn):
+        alive, _ = _holder(conn, root, sha, rel)  # another ingest may have finished the same content
+        if alive is not None:
+            entry = _duplicate_of(alive, rel, sig)
+        else:
+            entry = archive.new_entry(
+                rel, "ok" if result.error is None else "error", error=result.error, sha256=sha,
+                size=sig.size, mtime_ns=sig.mtime_ns, frames=result.frames, joints=result.joints,
+                fps=result.fps, duration=result.duration, convention=result.convention,
+                converted_path=converted_rel(sha) if result.converted else None,
+                thumbnail_path=thumb_rel if have_thumb else None,
+                warnings=result.warnings, ingest_seconds=took(),
+                created_at=existing.created_at if existing else 0.0)
+        archive.put_entry(conn, entry)
+    return finish(archive.get_entry(conn, rel) or entry, entry.status)
 
 
 def ingest_move(src: str | bytes, dest: str | bytes, archive_root: str | os.PathLike, **kw) -> list[IngestResult]:
@@ -279,3 +272,34 @@ def paths_needing_ingest(archive_root: str | os.PathLike, conn: sqlite3.Connecti
                 todo.append(rel)
     todo.extend(rel for rel in known if rel not in seen)
     return sorted(todo)
+
+
+def entries_needing_thumbnails(conn: sqlite3.Connection, archive_root: str | os.PathLike) -> list[Entry]:
+    """`ok` entries without a thumbnail file, one per content."""
+    root = os.path.abspath(os.fsencode(archive_root))
+    out, seen = [], set()
+    for e in archive.list_entries(conn):
+        if e.status != "ok" or e.sha256 in seen:
+            continue
+        if e.thumbnail_path is None or not os.path.isfile(_abs(root, e.thumbnail_path)):
+            seen.add(e.sha256)
+            out.append(e)
+    return out
+
+
+def make_thumbnail(entry: Entry, archive_root: str | os.PathLike, conn: sqlite3.Connection,
+                   thumbs: worker.ThumbnailWorker) -> worker.ThumbnailResult:
+    """Render .avatar/thumbs/<sha256>.png for an `ok` entry (from its converted clip, else
+    the original) and record it on every entry with that content. Failures are results."""
+    root = os.path.abspath(os.fsencode(archive_root))
+    rel = thumbnail_rel(entry.sha256)
+    out = _abs(root, rel)
+    if not os.path.isfile(out):
+        source = _abs(root, entry.converted_path) if entry.converted_path else _abs(root, entry.path_bytes)
+        os.makedirs(os.path.dirname(out), exist_ok=True)
+        result = thumbs.render(source, os.fsdecode(out))
+        if not result.ok:
+            return result
+    with archive.write_transaction(conn):
+        archive.set_thumbnail(conn, entry.sha256, rel)
+    return worker.ThumbnailResult(True)

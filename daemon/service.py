@@ -27,6 +27,7 @@ log = logging.getLogger("avatar.daemon")
 @dataclass(frozen=True)
 class Settings:
     quiet: float = stability.DEFAULT_QUIET  # seconds a file must stay unchanged
+    quiet_after_close: float = 0.1  # ... once its writer closed it (inotify close-write)
     rescan_every: float = 60.0  # periodic reconciliation scan
     workers: int = 2  # ingests in parallel
     polling: bool = False  # PollingObserver (network filesystems)
@@ -34,6 +35,7 @@ class Settings:
     html_quiet: float = 0.1  # index.html: after changes stop this long...
     html_longest: float = 1.0  # ...or at least this often during a burst
     stop_grace: float = 5.0  # on SIGTERM, wait this long for running ingests
+    thumbnails: bool = True  # render .avatar/thumbs/<sha256>.png (when the renderer works)
     limits: worker.Limits = field(default_factory=worker.Limits)
 
 
@@ -71,6 +73,7 @@ class Service:
         self.settings = settings
         self.inbox: queue.Queue = queue.Queue()
         self.jobs: queue.Queue = queue.Queue()
+        self.thumb_jobs: queue.Queue = queue.Queue()
         self.tracker = stability.StabilityTracker(settings.quiet)
         self.debounce = html.Debouncer(settings.html_quiet, settings.html_longest)
         self.in_flight: set[bytes] = set()
@@ -96,9 +99,13 @@ class Service:
                 os.makedirs(os.path.join(self.root, archive.DATA_DIR, sub), exist_ok=True)
             for _ in range(max(1, self.settings.workers)):
                 threading.Thread(target=self._work, daemon=True, name="ingest").start()
+            if self.settings.thumbnails:
+                threading.Thread(target=self._thumbnails, daemon=True, name="thumbnails").start()
             self._start_observer()
             self._rescan("start-up")
             html.write_index(self.root, self.conn)
+            for e in ingest.entries_needing_thumbnails(self.conn, self.root):
+                self.thumb_jobs.put(e)
             log.info("watching %s (pid %d, %s)", printable(self.root), os.getpid(),
                      "polling" if self.settings.polling else "inotify")
             self._loop()
@@ -167,7 +174,8 @@ class Service:
             self._rescan(reason)
         for key in self.tracker.pop_settled():
             self._submit(key)
-        if self.debounce.due():
+        idle = not self.in_flight and not len(self.tracker) and self.jobs.empty()
+        if self.debounce.due() or (idle and self.debounce.pending()):  # nothing more coming: now
             html.write_index(self.root, self.conn)
             self.debounce.done()
         if time.monotonic() >= self.next_rescan:
@@ -177,6 +185,8 @@ class Service:
     def _handle(self, msg) -> None:
         if isinstance(msg, watcher.Touched):
             self.tracker.touch(msg.path)
+        elif isinstance(msg, watcher.Closed):
+            self.tracker.closed(msg.path, self.settings.quiet_after_close)
         elif isinstance(msg, watcher.Moved):
             self.moved_from[msg.dest] = msg.src
             self.tracker.touch(msg.dest)
@@ -191,6 +201,8 @@ class Service:
                 _log_result(r)
                 if r.action not in ("ignored", "gone", "unchanged"):
                     self.debounce.changed()
+                if r.entry is not None and r.entry.status == "ok" and r.entry.thumbnail_path is None:
+                    self.thumb_jobs.put(r.entry)
                 if r.action == "unstable":
                     self.tracker.touch(msg.key)
             if msg.key in self.again:
@@ -228,12 +240,11 @@ class Service:
 
     def _work(self) -> None:
         conn = archive.open_index(self.root)
-        recorded = lambda e: self.inbox.put(_Recorded(e.path))  # noqa: E731
         while True:
             job = self.jobs.get()
             results = []
             try:
-                kw = dict(conn=conn, limits=self.settings.limits, quiet=0.0, on_recorded=recorded)
+                kw = dict(conn=conn, limits=self.settings.limits, quiet=0.0)
                 if job.moved_from is not None:
                     results = ingest.ingest_move(job.moved_from, job.key, self.root, **kw)
                 else:
@@ -246,6 +257,29 @@ class Service:
                     conn = archive.open_index(self.root)
             finally:
                 self.inbox.put(_Done(job.key, results))
+
+
+    def _thumbnails(self) -> None:
+        """One thread, one renderer process: thumbnails after ingest, never in its way."""
+        conn = archive.open_index(self.root)
+        thumbs = worker.ThumbnailWorker(self.settings.limits, nice=10)
+        while True:
+            entry = self.thumb_jobs.get()
+            try:
+                cur = archive.get_entry(conn, entry.path_bytes)
+                if cur is None or cur.status != "ok" or cur.sha256 != entry.sha256:
+                    continue
+                r = ingest.make_thumbnail(cur, self.root, conn, thumbs)
+                if r.ok:
+                    self.inbox.put(_Recorded(cur.path))
+                    continue
+                log.info("no thumbnail for %s: %s", printable(cur.path), printable(r.message[:300]))
+                if r.message.startswith(("ImportError", "ModuleNotFoundError")):
+                    log.info("thumbnails are off: the renderer is not available")
+                    thumbs.close()
+                    return
+            except Exception:  # noqa: BLE001 - a thumbnail never stops the daemon
+                log.exception("thumbnail of %s failed", printable(entry.path))
 
 
 def run_daemon(archive_root: str | os.PathLike, settings: Settings = Settings()) -> int:
@@ -265,9 +299,23 @@ def run_once(archive_root: str | os.PathLike, settings: Settings = Settings()) -
         try:
             results = []
             for rel in ingest.paths_needing_ingest(root, conn):
-                r = ingest.ingest_file(rel, root, conn=conn, limits=settings.limits, quiet=settings.quiet)
+                for _ in range(3):  # a file still being written: wait for it again
+                    r = ingest.ingest_file(rel, root, conn=conn, limits=settings.limits, quiet=settings.quiet)
+                    if r.action != "unstable":
+                        break
                 _log_result(r)
                 results.append(r)
+            if settings.thumbnails:
+                thumbs = worker.ThumbnailWorker(settings.limits)
+                try:
+                    for e in ingest.entries_needing_thumbnails(conn, root):
+                        t = ingest.make_thumbnail(e, root, conn, thumbs)
+                        if not t.ok:
+                            log.info("no thumbnail for %s: %s", printable(e.path), printable(t.message[:300]))
+                            if t.message.startswith(("ImportError", "ModuleNotFoundError")):
+                                break
+                finally:
+                    thumbs.close()
             html.write_index(root, conn)
             return results
         finally:

@@ -51,11 +51,17 @@ class StabilityTracker:
 
     def touch(self, path: str) -> None:
         """Something happened to `path`: its quiet period starts again now, unless it is
-        already waiting with the same size and mtime (a rescan, a close event)."""
+        already waiting with the same size and mtime (a rescan, a repeated event)."""
         sig = self.stat(path)
         if path in self._seen and self._seen[path][0] == sig:
             return
         self._seen[path] = (sig, self.clock())
+
+    def closed(self, path: str, quiet: float) -> None:
+        """The writer closed `path` (inotify IN_CLOSE_WRITE): a shorter quiet period will do.
+        If it writes again, the signature changes and the full period applies again."""
+        sig = self.stat(path)
+        self._seen[path] = (sig, self.clock() - max(0.0, self.quiet - quiet))
 
     def pop_settled(self) -> list[str]:
         """Paths whose signature held still for `quiet` seconds (or that are gone), removed

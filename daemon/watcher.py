@@ -28,6 +28,13 @@ class Touched:
 
 
 @dataclass(frozen=True)
+class Closed:
+    """The writer closed this file after writing it (inotify only)."""
+
+    path: bytes
+
+
+@dataclass(frozen=True)
 class Moved:
     src: bytes
     dest: bytes
@@ -70,7 +77,7 @@ class EnqueueHandler(FileSystemEventHandler):
                 self.inbox.put(Rescan(f"folder {event.event_type}"))
             return
         if not self._ours(path):
-            self.inbox.put(Touched(path))
+            self.inbox.put(Closed(path) if event.event_type == "closed" else Touched(path))
 
     on_created = on_modified = on_closed = on_deleted = on_attrib = _file_event
 

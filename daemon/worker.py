@@ -1,12 +1,17 @@
-"""Parse and convert one file in a worker process, with a time and a memory limit.
+"""Parse and convert one file in a worker process, with a time and a memory limit;
+render thumbnails in one long-lived worker process.
 
 A hostile file can neither stall nor kill the daemon: the child runs under
 RLIMIT_AS (address space beyond what the worker already maps) and RLIMIT_CPU, and the
 parent kills it when the wall-clock limit passes. Children are forked from a
 multiprocessing fork server that has the engine preloaded, so each costs a fork, not an
-interpreter start. The child writes the converted clip (engine.save_bvh, atomic), reports
-the metadata, then tries the thumbnail hook (engine.render.thumbnail, optional: any
-failure there is logged, never an ingest failure).
+interpreter start. The child writes the converted clip (engine.save_bvh, atomic) and
+reports the metadata.
+
+Thumbnails (the renderer's hook, engine.render.thumbnail.render_thumbnail, optional) run
+in a `ThumbnailWorker`: one process, because EGL allows one renderer per process and its
+start-up costs about a second; it is restarted when it dies or hangs, and any failure
+there is a message, never an ingest failure.
 """
 
 from __future__ import annotations
@@ -16,7 +21,6 @@ import multiprocessing
 import os
 import resource
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 THUMBNAIL_SIZE = (160, 120)
@@ -55,7 +59,6 @@ class ThumbnailResult:
 class _Job:
     path: str
     converted_out: str
-    thumbnail_out: str | None
     limits: Limits = field(default_factory=Limits)
 
 
@@ -96,7 +99,8 @@ def describe_error(exc: BaseException, limits: Limits) -> str:
 
 
 def parse_and_convert_here(path: str, converted_out: str, limits: Limits = Limits()) -> tuple[ParseResult, object]:
-    """In this process: read `path`, convert, write `converted_out`. (result, converted motion or None)."""
+    """In this process: read `path`, convert, write `converted_out`.
+    Returns (result, the motion to make a thumbnail of, or None when the ingest failed)."""
     import engine
 
     t0 = time.perf_counter()
@@ -110,7 +114,7 @@ def parse_and_convert_here(path: str, converted_out: str, limits: Limits = Limit
         from engine import retarget
     except ImportError:
         meta["warnings"] += ("not converted: engine.retarget is not available",)
-        return ParseResult(True, False, None, seconds=time.perf_counter() - t0, **meta), None
+        return ParseResult(True, False, None, seconds=time.perf_counter() - t0, **meta), motion
     try:
         converted, report = retarget.convert(motion)
         engine.save_bvh(converted, converted_out)
@@ -126,6 +130,7 @@ def parse_and_convert_here(path: str, converted_out: str, limits: Limits = Limit
 def render_thumbnail_here(motion, out_path: str) -> ThumbnailResult:
     """The renderer's hook: engine.render.thumbnail.render_thumbnail, if it exists and works."""
     try:
+        os.environ.setdefault("PYOPENGL_PLATFORM", "egl")  # headless
         from engine.render.thumbnail import render_thumbnail
 
         tmp = f"{out_path}.{os.getpid()}.part.png"
@@ -139,14 +144,30 @@ def render_thumbnail_here(motion, out_path: str) -> ThumbnailResult:
 def _child(job: _Job, conn) -> None:
     try:
         _limit(job.limits.memory_bytes, job.limits.seconds)
-        result, converted = parse_and_convert_here(job.path, job.converted_out, job.limits)
+        result, _ = parse_and_convert_here(job.path, job.converted_out, job.limits)
         conn.send(result)
-        if converted is None or job.thumbnail_out is None:
-            return
-        _limit(job.limits.thumbnail_memory_bytes, job.limits.thumbnail_seconds)
-        conn.send(render_thumbnail_here(converted, job.thumbnail_out))
     except (BrokenPipeError, EOFError):
         pass  # the daemon went away (killed): nobody to tell
+
+
+def _thumbnail_loop(conn, limits: Limits, nice: int) -> None:
+    import engine
+
+    _limit(limits.thumbnail_memory_bytes, 1e9)  # CPU time is cumulative here: the parent times each job
+    if nice:
+        os.nice(nice)  # in the daemon, thumbnails wait for ingests, never the other way round
+    os.environ.setdefault("LP_NUM_THREADS", "1")  # Mesa llvmpipe: one thread, 160x120 is small
+    try:
+        while True:
+            motion_path, out_path = conn.recv()
+            try:
+                motion = engine.load_bvh(motion_path)
+            except (Exception, MemoryError) as exc:
+                conn.send(ThumbnailResult(False, f"cannot read {motion_path}: {exc}"))
+                continue
+            conn.send(render_thumbnail_here(motion, out_path))
+    except (BrokenPipeError, EOFError, KeyboardInterrupt):
+        pass
 
 
 # --------------------------------------------------------------------------- the parent
@@ -157,6 +178,8 @@ _context = None
 def _ctx():
     global _context
     if _context is None:
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(var, "1")  # for the fork server: workers run side by side already
         ctx = multiprocessing.get_context("forkserver")
         ctx.set_forkserver_preload(_PRELOAD)
         _context = ctx
@@ -176,47 +199,78 @@ def _died(proc, limits: Limits, phase: str) -> str:
     return f"the worker {phase} exited with code {code}"
 
 
-def parse_and_convert(path: str, converted_out: str, thumbnail_out: str | None = None,
-                      limits: Limits = Limits(),
-                      on_parsed: Callable[[ParseResult], None] | None = None) -> tuple[ParseResult, ThumbnailResult | None]:
-    """In a worker process: read and convert `path`; then try the thumbnail.
+def parse_and_convert(path: str | bytes, converted_out: str, limits: Limits = Limits()) -> ParseResult:
+    """In a worker process: read and convert `path`, writing `converted_out`.
 
-    `on_parsed(result)` is called exactly once, as soon as the result is known (before the
-    thumbnail).
     Never raises for anything the file does; the time and memory limits become errors.
     """
     ctx = _ctx()
     recv, send = ctx.Pipe(duplex=False)
-    job = _Job(os.fsdecode(path), converted_out, thumbnail_out, limits)
-    proc = ctx.Process(target=_child, args=(job, send), daemon=True)
+    proc = ctx.Process(target=_child, args=(_Job(os.fsdecode(path), converted_out, limits), send), daemon=True)
     t0 = time.perf_counter()
     proc.start()
     send.close()
     try:
         result = _receive(recv, proc, limits.seconds)
-        if not isinstance(result, ParseResult):
-            msg = (f"reading took longer than the {limits.seconds:g} s time limit" if result == "timeout"
-                   else _died(proc, limits, "reading the file"))
-            result = ParseResult(False, False, msg, seconds=time.perf_counter() - t0)
-            if on_parsed is not None:
-                on_parsed(result)
-            return result, None
-        if on_parsed is not None:
-            on_parsed(result)
-        if not result.converted or thumbnail_out is None:
-            return result, None
-        thumb = _receive(recv, proc, limits.thumbnail_seconds)
-        if not isinstance(thumb, ThumbnailResult):
-            thumb = ThumbnailResult(False, "timeout" if thumb == "timeout" else _died(proc, limits, "rendering"))
-        return result, thumb
+        if isinstance(result, ParseResult):
+            return result
+        msg = (f"reading took longer than the {limits.seconds:g} s time limit" if result == "timeout"
+               else _died(proc, limits, "reading the file"))
+        return ParseResult(False, False, msg, seconds=time.perf_counter() - t0)
     finally:
         recv.close()
-        if proc.is_alive():
-            proc.join(0.5)
+        proc.join(0.5)
         if proc.is_alive():
             proc.kill()
         proc.join()
         proc.close()
+
+
+class ThumbnailWorker:
+    """A long-lived process rendering thumbnails one at a time (it has a lifecycle)."""
+
+    def __init__(self, limits: Limits = Limits(), nice: int = 0):
+        self.limits = limits
+        self.nice = nice
+        self.proc = None
+        self.conn = None
+
+    def _start(self) -> None:
+        ctx = _ctx()
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_thumbnail_loop, args=(child, self.limits, self.nice), daemon=True)
+        self.proc.start()
+        child.close()
+
+    def render(self, motion_path: str | bytes, out_path: str) -> ThumbnailResult:
+        """Render the clip at `motion_path` to the PNG `out_path` (atomically)."""
+        if self.proc is None or not self.proc.is_alive():
+            self.close()
+            self._start()
+        try:
+            self.conn.send((os.fsdecode(motion_path), out_path))
+        except (BrokenPipeError, OSError) as exc:
+            self.close()
+            return ThumbnailResult(False, f"the thumbnail worker is gone: {exc}")
+        got = _receive(self.conn, self.proc, self.limits.thumbnail_seconds)
+        if isinstance(got, ThumbnailResult):
+            return got
+        msg = (f"rendering took longer than {self.limits.thumbnail_seconds:g} s" if got == "timeout"
+               else _died(self.proc, self.limits, "rendering"))
+        self.close()
+        return ThumbnailResult(False, msg)
+
+    def close(self) -> None:
+        if self.conn is not None:
+            self.conn.close()
+            self.conn = None
+        if self.proc is not None:
+            self.proc.join(0.2)
+            if self.proc.is_alive():
+                self.proc.kill()
+            self.proc.join()
+            self.proc.close()
+            self.proc = None
 
 
 def _receive(recv, proc, seconds: float):

@@ -331,7 +331,7 @@ def daemon_running(archive_root: str | os.PathLike) -> bool:
 class DaemonLock:
     """The daemon's exclusive flock on ARCHIVE/.avatar/daemon.lock, holding its pid."""
 
-    def __init__(self, archive_root: str | os.PathLike, wait: float = 2.0):
+    def __init__(self, archive_root: str | os.PathLike, wait: float = 0.25):
         path = lock_path(archive_root)
         path.parent.mkdir(parents=True, exist_ok=True)
         self.fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)

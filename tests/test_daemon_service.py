@@ -92,8 +92,8 @@ def sha(path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def good_sources(n: int) -> list[tuple[str, bytes]]:
-    """n distinct real BVH contents (corpus then sample archive; padded copies if too few)."""
+def real_sources() -> list[tuple[str, bytes]]:
+    """Every readable real BVH (corpus, sample archive) as (archive name, content), smallest first."""
     out = []
     for f in corpus_files():
         try:
@@ -102,9 +102,16 @@ def good_sources(n: int) -> list[tuple[str, bytes]]:
             continue
         out.append((f"corpus/{f.parent.name}__{f.name}", f.read_bytes()))
     out += [(f"{f.parent.name}/{f.name}", f.read_bytes()) for f in sample_files()]
+    return sorted(out, key=lambda nd: len(nd[1]))
+
+
+def good_sources(n: int, real: int = 30) -> list[tuple[str, bytes]]:
+    """n distinct contents: the `real` smallest real files, then padded copies of the smallest
+    (trailing newlines change the hash, not the motion) to keep the test quick."""
+    out = real_sources()[:real]
     i = 0
-    while len(out) < n:  # distinct content: trailing newlines change the hash, not the motion
-        name, data = out[i]
+    while len(out) < n:
+        name, data = out[i % len(out)]
         out.append((name.replace(".bvh", f"_copy{i}.bvh"), data + b"\n" * (i + 1)))
         i += 1
     return out[:n]
@@ -236,8 +243,8 @@ def test_fifty_files_dropped_at_once(tmp_path, daemons):
 def test_kill_9_during_an_ingest_then_restart_catches_up(tmp_path, daemons):
     root = tmp_path / "archive"
     (root / "clips").mkdir(parents=True)
-    d = daemons(root)
-    first = good_sources(40)[-12:]  # the bigger sample clips: ingests take a while
+    d = daemons(root, "--no-thumbnails")
+    first = real_sources()[-12:-7]  # big clips: each ingest takes a while
     for name, data in first:
         (root / "clips" / Path(name).name).write_bytes(data)
 
@@ -257,7 +264,7 @@ def test_kill_9_during_an_ingest_then_restart_catches_up(tmp_path, daemons):
     (root / "clips" / Path(first[0][0]).name).unlink()  # and one removed while down
     expected = {"clips/" + Path(n).name for n, _ in first[1:]} | {n for n, _ in late}
 
-    d2 = daemons(root)
+    d2 = daemons(root, "--no-thumbnails")
     assert archive.daemon_pid(root) == d2.proc.pid
     wait_for(lambda: settled(root, expected), 30, d2.text)
     check_consistent(root)
@@ -281,6 +288,12 @@ def test_a_second_daemon_refuses_and_once_mode_indexes_files_dropped_while_stopp
     assert es["walk/a.bvh"].status == "ok" and es["top.bvh"].status == "error"
     assert es["top.bvh"].category == archive.UNCATEGORIZED and (root / "index.html").is_file()
     assert not archive.daemon_running(root)
+    # the thumbnail hook: a PNG on the page, or (no renderer here) a logged reason; never a failed ingest
+    thumb = es["walk/a.bvh"].thumbnail_path
+    if thumb is not None:
+        assert (root / thumb).read_bytes()[:4] == b"\x89PNG" and thumb in (root / "index.html").read_text()
+    else:
+        assert "no thumbnail for walk/a.bvh" in once.stderr, once.stderr
 
     d = daemons(root)
     second = subprocess.run([sys.executable, "-m", "avatar", "daemon", str(root)], cwd=ROOT,

@@ -39,7 +39,7 @@ def test_hostile_names_are_text_and_links_are_quoted(tmp_path):
     (root / CATEGORY / "broken.bvh").write_text(
         "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n}\n"
         "MOTION\nFrames: 1\nFrame Time: 0.1\n1 2 <script>alert(2)</script>\n")
-    once = subprocess.run([sys.executable, "-m", "avatar", "daemon", str(root), "--once", "--quiet", "0"],
+    once = subprocess.run([sys.executable, "-m", "avatar", "daemon", str(root), "--once", "--quiet", "0", "--no-thumbnails"],
                           cwd=ROOT, capture_output=True, timeout=60)
     assert once.returncode == 0, once.stderr.decode(errors="replace")
 

@@ -16,6 +16,7 @@ def add_parser(sub) -> None:
     p.add_argument("--workers", type=int, default=2, help="ingests in parallel (default 2)")
     p.add_argument("--time-limit", type=float, default=30.0, metavar="S", help="per-file parse time limit")
     p.add_argument("--memory-limit", type=int, default=2048, metavar="MIB", help="per-file parse memory limit")
+    p.add_argument("--no-thumbnails", action="store_true", help="do not render thumbnails")
     p.add_argument("-v", "--verbose", action="store_true", help="also log unchanged files")
     p.set_defaults(run=run)
 
@@ -27,14 +28,17 @@ def run(args) -> int:
     from daemon import service, stability, worker
     from engine import archive
 
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, stream=sys.stderr,
-                        format="%(asctime)s %(message)s", datefmt="%Y-%m-%dT%H:%M:%S")
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(message)s",
+                        datefmt="%Y-%m-%dT%H:%M:%S")
+    if args.verbose:
+        logging.getLogger("avatar.daemon").setLevel(logging.DEBUG)
     if not os.path.isdir(args.archive):
         print(f"avatar daemon: {args.archive}: not a folder", file=sys.stderr)
         return 2
     limits = worker.Limits(seconds=args.time_limit, memory_bytes=args.memory_limit << 20)
     settings = service.Settings(quiet=stability.DEFAULT_QUIET if args.quiet is None else args.quiet,
-                                rescan_every=args.rescan, workers=args.workers, polling=args.polling, limits=limits)
+                                rescan_every=args.rescan, workers=args.workers, polling=args.polling, limits=limits,
+                                thumbnails=not args.no_thumbnails)
     try:
         if args.once:
             results = service.run_once(args.archive, settings)
