@@ -55,6 +55,7 @@ class RenderJob:
 
 
 _MSAA_SAMPLES = [0]
+_MSAA_LOCK = threading.Lock()
 
 
 def _install_msaa_switch(pyrender_renderer_module) -> None:
@@ -87,6 +88,7 @@ class Renderer:
         except Exception as exc:  # EGL/OSMesa missing or no device: say so plainly
             raise RenderError(f"cannot start offscreen OpenGL ({ensure_platform()}): {type(exc).__name__}: {exc}") from exc
         self._scenes: collections.OrderedDict = collections.OrderedDict()
+        self._samples = 4  # pyrender's own default, until the first job says otherwise
         self.frames_rendered = 0
 
     def _check_thread(self) -> None:
@@ -125,8 +127,8 @@ class Renderer:
         off.viewport_width, off.viewport_height = w, h
         off._platform.make_current()
         samples = 4 if job.antialias else 0
-        if samples != _MSAA_SAMPLES[0]:
-            _MSAA_SAMPLES[0] = samples
+        if samples != self._samples:
+            self._samples = samples
             if off._renderer is not None:
                 off._renderer._delete_main_framebuffer()  # remade with the new sample count
         # camera first: it places the key light the instances turn towards
@@ -137,7 +139,9 @@ class Renderer:
                 GL.glBindBuffer(GL.GL_ARRAY_BUFFER, prim._buffers[1])
                 GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, data.nbytes, data)
         GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
-        color, _ = off.render(scene.scene, self._pyrender.RenderFlags.FLAT)
+        with _MSAA_LOCK:  # the switch is process-wide: hold it while pyrender may make a framebuffer
+            _MSAA_SAMPLES[0] = samples
+            color, _ = off.render(scene.scene, self._pyrender.RenderFlags.FLAT)
         self.frames_rendered += 1
         return color
 
