@@ -200,7 +200,7 @@ def test_steering_screen_answers_keys_within_a_quarter_second():
             text = screen_text(app)
             assert "desired" in text and "actual" in text
             # path mode: a point by keys, one by the mouse, then walk it
-            await pilot.press("p", "up", "up", "enter")
+            await pilot.press("m", "up", "up", "enter")
             assert screen.path_mode and len(screen.path_points) == 2
             await pilot.click("#steer-map", offset=(10, 4))
             assert len(screen.path_points) == 3
@@ -243,3 +243,24 @@ def test_without_jumps_or_corrections_a_clip_replays_exactly(db, clips):
     # the ground track is the clip's, turned and moved once: same step lengths
     step = lambda p: np.linalg.norm(np.diff(p[:, 0, [0, 2]], axis=0), axis=1)  # noqa: E731
     np.testing.assert_allclose(step(out), step(ref), atol=1e-6)
+
+
+def test_global_screen_keys_still_work_on_the_steering_screen():
+    import asyncio
+
+    from conftest import SAMPLE_ARCHIVE
+    from tui.app import AvatarApp
+    from tui.clock import ManualClock
+
+    async def run():
+        app = AvatarApp(SAMPLE_ARCHIVE, start_daemon=False, default_database=False, renderer="sketch", clock=ManualClock())
+        async with app.run_test(size=(120, 34)) as pilot:
+            await pilot.press("g")
+            assert type(app.screen).__name__ == "SteeringScreen"
+            assert "no database yet" in app.screen.query_one("#steer-state").render().plain
+            await pilot.press("p")
+            assert type(app.screen).__name__ == "PlayerScreen"
+            await pilot.press("g")
+            assert type(app.screen).__name__ == "SteeringScreen"
+
+    asyncio.run(run())

@@ -1,7 +1,7 @@
 """Steering screen (issue 9): drive the avatar live with the keyboard, or lay a path.
 
 Steer mode: left/right turn the desired heading, up/down walk faster/slower, space
-stops. Path mode (p): the arrow keys move a cursor on the top-down map, Enter (or a
+stops. Path mode (m): the arrow keys move a cursor on the top-down map, Enter (or a
 mouse click on the map) drops a point, Backspace takes the last one back, f walks
 the path, c clears it. The engine's SteeringController plays one database frame per
 1/30 s of the injected clock; a goal change makes it decide at once, so the avatar
@@ -191,7 +191,7 @@ class SteeringScreen(Screen):
         Binding("up", "up", "Faster"),
         Binding("down", "down", "Slower"),
         Binding("space", "stop", "Stop"),
-        Binding("p", "path_mode", "Path mode"),
+        Binding("m", "path_mode", "Path mode"),  # (p stays the Player key)
         Binding("enter", "drop_point", "Drop point", show=False),
         Binding("backspace", "undo_point", "Undo point", show=False),
         Binding("f", "follow", "Walk the path"),
@@ -386,7 +386,7 @@ class SteeringScreen(Screen):
         if self.path_mode:
             t.append("arrows move · Enter/click drop · Backspace undo · f walk · c clear · Esc steer", style="dim")
         else:
-            t.append("←/→ turn · ↑/↓ faster/slower · space stop · p path mode", style="dim")
+            t.append("←/→ turn · ↑/↓ faster/slower · space stop · m path mode", style="dim")
         self.query_one("#steer-state", Static).update(t)
 
     # ---- steer mode ---------------------------------------------------------------------
@@ -492,7 +492,7 @@ class SteeringScreen(Screen):
         if pts and np.linalg.norm(pts[0] - c.position) > 0.3:
             pts.insert(0, c.position.copy())
         if len(pts) < 2:
-            self.note = "lay at least one point first (p, then Enter or a click)"
+            self.note = "lay at least one point first (m, then Enter or a click)"
             self.show_state()
             return
         from engine.paths import path_from_points
