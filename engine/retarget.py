@@ -23,7 +23,8 @@ Three steps, each exact where it can be:
    to joint position) on every frame; it is the identity up to rounding when
    the source bone is rigid, and absorbs source joints the target lacks
    (twist bones, helpers). Joints the source lacks take the identity.
-   Locals are ``inv(W_parent) * W``. A Python loop runs over joints only.
+   Locals are ``inv(W_parent) * W``. The per-frame work is a few array operations on
+   (frames x mapped joints); Python loops run over joints only, outside them.
 """
 
 from __future__ import annotations
@@ -34,9 +35,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import quat
+from . import kinematics, quat
 from .conventions import CENTIMETRE, CMU_UNIT, INCH
 from .motion import Motion, rest_positions
+from .resample import lerp_frames, resample_times, slerp_frames
 from .skeleton import Skeleton, load_skeleton
 from .synonyms import SIDES, detect_convention, normalise, role_of
 
@@ -355,6 +357,55 @@ def _posture(pos: np.ndarray, ix: dict[str, int], top: str):
     return spine, leg, across
 
 
+# ---- component-major quaternion arithmetic for the per-frame work (tuples of (F, M) arrays)
+
+
+def _cmul(a, b):
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+def _ccross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _crotate(q, v):
+    u = q[1:]
+    t = tuple(2.0 * c for c in _ccross(u, v))
+    c = _ccross(u, t)
+    return tuple(v[i] + q[0] * t[i] + c[i] for i in range(3))
+
+
+def _cbetween(u, v):
+    """Shortest-arc rotation taking u onto v; the identity where either is zero."""
+    n = np.sqrt((u[0] ** 2 + u[1] ** 2 + u[2] ** 2) * (v[0] ** 2 + v[1] ** 2 + v[2] ** 2))
+    dot = u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+    ax = _ccross(u, v)
+    zero = n < 1e-300
+    safe = np.where(zero, 1.0, n)
+    w = np.where(zero, 2.0, 1.0 + dot / safe)
+    ax = tuple(np.where(zero, 0.0, a / safe) for a in ax)
+    opposite = w < 1e-12
+    if np.any(opposite):  # half turn: about any axis perpendicular to u
+        uu = np.stack(u, axis=-1)[opposite]
+        perp = np.cross(uu, np.array([1.0, 0.0, 0.0]))
+        alt = np.cross(uu, np.array([0.0, 1.0, 0.0]))
+        perp = np.where(np.linalg.norm(perp, axis=-1, keepdims=True) < 1e-6 * np.linalg.norm(uu, axis=-1, keepdims=True), alt, perp)
+        w = np.where(opposite, 0.0, w)
+        ax = list(ax)
+        for i in range(3):
+            ax[i] = ax[i].copy()
+            ax[i][opposite] = perp[:, i]
+    norm = np.sqrt(w * w + ax[0] ** 2 + ax[1] ** 2 + ax[2] ** 2)
+    return (w / norm, ax[0] / norm, ax[1] / norm, ax[2] / norm)
+
+
 def _continuation(motion: Motion, s: int, mapped: set[int], rest: np.ndarray, rest_end: np.ndarray, eps: float):
     """The point a source joint's bone runs to when the target's aim child is unmapped."""
     j = s
@@ -511,28 +562,58 @@ def convert(motion: Motion, skeleton: str | Skeleton = "human", fps: float | Non
         if tsrc[j] >= 0:
             C[j] = quat.mul(quat.conj(ref_q[tsrc[j]]), T[j])
 
-    # ---- every frame --------------------------------------------------------------------------
+    # ---- every frame: all mapped joints at once ------------------------------------------------
+    # Worked in the source's axes (W_src = Q * C, fixed by the shortest arc onto the source
+    # bone); the axis change qA cancels in every local but the root's.
     grot = motion.global_rotations()
     gpos = motion.positions()
-    epos = motion.end_site_positions() if any(pt[0] == "end" for _, pt in aims.values()) else None
-    W = np.empty((F, Jt, 4))
-    for j in range(Jt):
-        s = int(tsrc[j])
-        if s < 0:
-            W[:, j] = W[:, sk.parents[j]]
-            continue
-        w = quat.mul(quat.mul(qA, grot[:, s]), C[j])
+    M = np.nonzero(tsrc >= 0)[0]
+    S = tsrc[M]
+    v = np.zeros((len(M), 3))
+    tips = S.copy()
+    end_tips: list[tuple[int, int]] = []  # (slot, end site) aimed at an End Site
+    for i, j in enumerate(M.tolist()):
         if j in aims:
-            v, pt = aims[j]
-            tip = gpos[:, pt[1]] if pt[0] == "joint" else epos[:, pt[1]]
-            d = (tip - gpos[:, s]) @ A.T
-            w = quat.mul(quat.between(quat.rotate(w, v), d), w)
-        W[:, j] = w
-    local = np.empty_like(W)
-    local[:, 0] = W[:, 0]
-    local[:, 1:] = quat.mul(quat.conj(W[:, sk.parents[1:]]), W[:, 1:])
-    local = quat.unroll(quat.normalize(local), axis=0)
+            v[i], pt = aims[j]
+            if pt[0] == "joint":
+                tips[i] = pt[1]
+            else:
+                end_tips.append((i, pt[1]))
+    tip = gpos[:, tips]
+    if end_tips:
+        slots, ks = (np.array(x) for x in zip(*end_tips))
+        ep = motion.end_parents[ks]
+        tip[:, slots] = gpos[:, ep] + kinematics.rotate_fast(grot[:, ep], np.broadcast_to(motion.end_offsets[ks], (F, len(ks), 3)))
+    Q = tuple(np.ascontiguousarray(c) for c in np.moveaxis(grot[:, S], -1, 0))  # component-major: four (F, M) arrays
+    w = _cmul(Q, tuple(C[M].T))
+    u = _crotate(w, tuple(v.T))
+    d = tuple(np.ascontiguousarray(c) for c in np.moveaxis(tip - gpos[:, S], -1, 0))
+    w = _cmul(_cbetween(u, d), w)
+    # each target joint's parent world rotation: its nearest mapped ancestor's
+    slot = np.full(Jt, -1)
+    slot[M] = np.arange(len(M))
+    eff = np.empty(Jt, dtype=int)
+    for j in range(Jt):
+        eff[j] = slot[j] if slot[j] >= 0 else eff[sk.parents[j]]
+    parent_slot = np.array([eff[sk.parents[j]] if sk.parents[j] >= 0 else -1 for j in M.tolist()])
+    nonroot = parent_slot >= 0
+    wp = tuple(c[:, np.maximum(parent_slot, 0)] for c in w)
+    wp = (wp[0], -wp[1], -wp[2], -wp[3])
+    lm = np.stack(_cmul(wp, w), axis=-1)
+    lm[:, ~nonroot] = quat.mul(qA, np.stack(w, axis=-1)[:, ~nonroot])
+    lm = quat.unroll(lm / np.linalg.norm(lm, axis=-1, keepdims=True), axis=0)
     root = root_scale * (gpos[:, ix[sk.names[0]]] @ A.T)
+    frame_time = motion.frame_time
+    if fps is not None and F > 0 and abs(1.0 / float(fps) - frame_time) >= 1e-12:
+        # resample the mapped joints only: the others stay the identity
+        u = resample_times(F, frame_time, float(fps))
+        lm, root, frame_time = slerp_frames(lm, u), lerp_frames(root, u), 1.0 / float(fps)
+    elif fps is not None:
+        resample_times(F, frame_time, float(fps))  # validates fps
+        frame_time = 1.0 / float(fps)
+    local = np.zeros((lm.shape[0], Jt, 4))
+    local[..., 0] = 1.0
+    local[:, M] = lm
 
     # ---- report -------------------------------------------------------------------------------
     mapping = {motion.names[int(tsrc[j])]: sk.names[j] for j in range(Jt) if tsrc[j] >= 0}
@@ -568,13 +649,9 @@ def convert(motion: Motion, skeleton: str | Skeleton = "human", fps: float | Non
         channels=sk.channels(),
         rotations=local,
         root=root,
-        frame_time=motion.frame_time,
+        frame_time=frame_time,
         warnings=motion.warnings + tuple(f"convert: {n}" for n in notes),
     )
-    if fps is not None:
-        from .resample import resample
-
-        out = resample(out, fps)
     return out, report
 
 
