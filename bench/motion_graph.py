@@ -86,7 +86,7 @@ def main() -> None:
     print(f"database: {F} frames x {J} joints at {fps:g} fps, {len(clips)} clips; cores {os.cpu_count()}")
     rss_inputs = peak_mb()
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     w = features.joint_weights(m0.names)
     X = features.frame_features(rot, root, starts, 1 / fps, w, s.nu, s.root_weight)
     sigma = s.sigma_factor * motion_graph.mean_distance(X, starts)
@@ -96,6 +96,7 @@ def main() -> None:
     g = motion_graph.finalize_graph(F, starts, cand, sigma, s.max_per_frame, s.prune)
     t3 = time.perf_counter()
     build = t3 - t0
+    build_cpu = time.process_time() - c0
     rss_build = peak_mb()
     print(f"features d = {X.shape[1]}: {t1 - t0:.2f} s; distances + threshold/local maxima/nearby/contacts: {t2 - t1:.2f} s; "
           f"top_k + SCC + successor lists: {t3 - t2:.2f} s")
@@ -106,13 +107,18 @@ def main() -> None:
 
     # baseline: the bare product of the same shape, same row blocks, BLAS on every core
     L, R = motion_graph.augment(X)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for r0 in range(0, F, 1024):
         _ = L[r0: r0 + 1024] @ R.T
     gemm = time.perf_counter() - t0
+    gemm_cpu = time.process_time() - c0
     del _
     print(f"build {build:.2f} s; bare float32 GEMM ({F} x {L.shape[1]}) @ ({L.shape[1]} x {F}): {gemm:.2f} s "
           f"({2.0 * F * F * L.shape[1] / gemm / 1e9:.1f} GFLOP/s); ratio build / GEMM = {build / gemm:.2f} (target <= 2)")
+    print(f"CPU time (both cores summed): build {build_cpu:.1f} s, GEMM {gemm_cpu:.1f} s "
+          f"(wall/CPU shows how much of the 2 cores this process got: {build_cpu / build:.2f} and {gemm_cpu / gemm:.2f} cores)")
+    with open("/proc/loadavg") as fh:
+        print(f"load average during the run: {fh.read().split()[0]} (other processes share the cores when > 2)")
     print(f"peak memory (ru_maxrss): {rss_build:.0f} MB after the build ({rss_inputs:.0f} MB before it; target <= 1536)")
 
     # synthesis on the built graph
@@ -138,6 +144,19 @@ def main() -> None:
         walker.step()
     t1 = time.perf_counter()
     print(f"Walker.step (live, frame by frame): {2000 / (t1 - t0):,.0f} frames/s")
+
+    # quality on a real converted database: the archive's walks and runs, maximal skeleton
+    paths = sorted((ROOT / "archive").glob("walk/*.bvh")) + sorted((ROOT / "archive").glob("run/*.bvh"))
+    t0 = time.perf_counter()
+    real = database.create_database([(p.name, engine.load_bvh(p)) for p in paths])
+    t1 = time.perf_counter()
+    d = database.describe_database(real)
+    print(f"real database (archive walk + run, converted, {d['joints']} joints): {d['clips']} clips, {d['frames']} frames, "
+          f"{d['transitions']} transitions ({d['cross_clip_transitions']} between clips), {d['scc_frames']} frames in the SCC; "
+          f"created in {t1 - t0:.2f} s")
+    print("  stages:", ", ".join(f"{k} {v}" for k, v in d["stages"].items()))
+    for k, v in synthesis.measure_quality(real, frames=5000, seed=0).items():
+        print(f"  {k:<40} {v:.4g}")
 
 
 if __name__ == "__main__":
