@@ -121,11 +121,20 @@ def _holder(conn: sqlite3.Connection, root: bytes, sha: str, rel: bytes) -> tupl
     for e in archive.entries_with_sha256(conn, sha):
         if e.path_bytes == rel or e.status not in ("ok", "error"):
             continue
-        if _matches(root, e):
+        full = _abs(root, e.path_bytes)
+        if _matches(root, e) or (alive is None and os.path.isfile(full) and _same_content(full, sha)):
             alive = alive or e
-        elif not os.path.lexists(_abs(root, e.path_bytes)):
+        elif not os.path.lexists(full):
             vanished = vanished or e
     return alive, vanished
+
+
+def _same_content(path: bytes, sha: str) -> bool:
+    """Touched since it was indexed (mtime moved), but is it still the same content?"""
+    try:
+        return sha256_of(path) == sha
+    except OSError:
+        return False
 
 
 def _duplicate_of(holder: Entry, rel: bytes, sig: stability.Signature) -> Entry:
@@ -245,12 +254,17 @@ def ingest_move(src: str | bytes, dest: str | bytes, archive_root: str | os.Path
     root = os.path.abspath(os.fsencode(archive_root))
     a = archive.relative_path_bytes(archive_root, src)
     b = archive.relative_path_bytes(archive_root, dest)
-    conn = kw.pop("conn", None) or archive.open_index(archive_root)
-    if is_candidate(a) and is_candidate(b) and not os.path.exists(_abs(root, a)):
-        with archive.write_transaction(conn):
-            if archive.get_entry(conn, a) is not None:
-                archive.rename_entry(conn, a, b)
-    return [ingest_file(dest, archive_root, conn=conn, **kw), ingest_file(src, archive_root, conn=conn, **kw)]
+    given = kw.pop("conn", None)
+    conn = given or archive.open_index(archive_root)
+    try:
+        if is_candidate(a) and is_candidate(b) and not os.path.exists(_abs(root, a)):
+            with archive.write_transaction(conn):
+                if archive.get_entry(conn, a) is not None:
+                    archive.rename_entry(conn, a, b)
+        return [ingest_file(dest, archive_root, conn=conn, **kw), ingest_file(src, archive_root, conn=conn, **kw)]
+    finally:
+        if given is None:
+            conn.close()
 
 
 def paths_needing_ingest(archive_root: str | os.PathLike, conn: sqlite3.Connection) -> list[bytes]:

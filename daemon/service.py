@@ -85,6 +85,7 @@ class Service:
         self.lock = None
         self.next_rescan = 0.0
         self.rescan_wanted: str | None = None
+        self.html_retry_at = 0.0
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -175,9 +176,13 @@ class Service:
         for key in self.tracker.pop_settled():
             self._submit(key)
         idle = not self.in_flight and not len(self.tracker) and self.jobs.empty()
-        if self.debounce.due() or (idle and self.debounce.pending()):  # nothing more coming: now
-            html.write_index(self.root, self.conn)
-            self.debounce.done()
+        if (self.debounce.due() or (idle and self.debounce.pending())) and time.monotonic() >= self.html_retry_at:
+            try:  # nothing more coming (idle), or the burst has lasted `html_longest`: write now
+                html.write_index(self.root, self.conn)
+                self.debounce.done()
+            except OSError as exc:
+                log.warning("cannot write index.html (retrying in 5 s): %s", exc)
+                self.html_retry_at = time.monotonic() + 5.0
         if time.monotonic() >= self.next_rescan:
             self._rescan("periodic")
         self._supervise()
@@ -188,8 +193,9 @@ class Service:
         elif isinstance(msg, watcher.Closed):
             self.tracker.closed(msg.path, self.settings.quiet_after_close)
         elif isinstance(msg, watcher.Moved):
-            self.moved_from[msg.dest] = msg.src
-            self.tracker.touch(msg.dest)
+            if msg.dest.startswith(self.root_b + os.sep.encode()):
+                self.moved_from[msg.dest] = msg.src
+                self.tracker.touch(msg.dest)
             self.tracker.touch(msg.src)
         elif isinstance(msg, watcher.Rescan):
             self.rescan_wanted = self.rescan_wanted or msg.reason  # once per step, however many

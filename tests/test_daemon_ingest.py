@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import os
 import importlib.util
 import shutil
 
@@ -125,3 +126,16 @@ def test_worker_limits_turn_into_errors_not_crashes(tmp_path):
     assert not r.parsed and "time limit" in r.error
     r = worker.parse_and_convert(src, str(tmp_path / "o.bvh"))
     assert r.parsed
+
+
+def test_a_touched_holder_still_holds_its_content(root):
+    src = sample_files()[4]
+    shutil.copy(src, root / "a.bvh")
+    _ingest(root, "a.bvh")
+    st = (root / "a.bvh").stat()
+    os.utime(root / "a.bvh", ns=(st.st_atime_ns, st.st_mtime_ns + 5_000_000_000))  # mtime moved, same bytes
+    shutil.copy(src, root / "b.bvh")
+    assert _ingest(root, "b.bvh").action == "duplicate"
+    assert _ingest(root, "a.bvh").action == "unchanged"  # re-ingest after the touch: same content
+    conn = archive.open_index(root, readonly=True)
+    assert [(e.path, e.status) for e in archive.list_entries(conn)] == [("a.bvh", "ok"), ("b.bvh", "duplicate")]

@@ -46,6 +46,6 @@ def run(args) -> int:
             print(f"{len(results)} file(s) checked, {bad} with errors", file=sys.stderr)
             return 0
         return service.run_daemon(args.archive, settings)
-    except archive.ArchiveError as exc:
+    except (archive.ArchiveError, OSError) as exc:
         print(f"avatar daemon: {exc}", file=sys.stderr)
         return 1
