@@ -134,7 +134,7 @@ def test_joints_project_onto_avatar_pixels_and_the_rest_stays_background(service
     from engine.render.spec import Style
 
     W, H = 200, 150
-    style = Style(show_grid=False, show_shadow=False)
+    style = Style(show_grid=False, show_shadow=False, show_contacts=False)
     cam = camera_from_spec(camera, known.joints[frame : frame + 1], W, H)
     points = known.points[frame]
     image = service.render(RenderJob(known.skeleton, points, cam, (W, H), style, known.floor))
@@ -171,7 +171,7 @@ def test_raised_arm_moves_the_hand_pixels(service, known):
     from engine.render.spec import Style
 
     W, H = 160, 160
-    style = Style(show_grid=False, show_shadow=False)
+    style = Style(show_grid=False, show_shadow=False, show_contacts=False)
     cam = Camera(yaw=0, pitch=0, distance=3.5, track=False, target=(0.3, 1.0, -0.2))
     hand = engine.parse_bvh(KNOWN_POSE_BVH).index("RightHand")
     imgs = [service.render(RenderJob(known.skeleton, known.points[f], cam, (W, H), style, known.floor)) for f in (0, 1)]
@@ -183,14 +183,14 @@ def test_raised_arm_moves_the_hand_pixels(service, known):
     assert (imgs[1][px[0][1], px[0][0]] == bg).all()
 
 
-def test_ground_grid_and_shadow_are_drawn_under_the_avatar(service, known):
+def test_ground_grid_shadow_and_contacts_are_drawn_under_the_avatar(service, known):
     from engine.render.camera import Camera, camera_for_frame, project
     from engine.render.renderer import RenderJob
     from engine.render.spec import Style
 
     W, H = 200, 150
     cam = Camera(yaw=20, pitch=35, distance=3.5)
-    plain = service.render(RenderJob(known.skeleton, known.points[0], cam, (W, H), Style(show_grid=False, show_shadow=False), known.floor))
+    plain = service.render(RenderJob(known.skeleton, known.points[0], cam, (W, H), Style(show_grid=False, show_shadow=False, show_contacts=False), known.floor))
     full = service.render(RenderJob(known.skeleton, known.points[0], cam, (W, H), Style(), known.floor))
     style = Style()
     assert ((full == style.grid).all(axis=2)).sum() > 100
@@ -200,6 +200,12 @@ def test_ground_grid_and_shadow_are_drawn_under_the_avatar(service, known):
     hips = project(known.points[0, 0], camera_for_frame(cam, known.points[0]), W, H)[0]
     assert np.nonzero(shadow)[0].mean() > hips[1]
     assert ((plain == style.shadow).all(axis=2)).sum() == 0
+    # the toes are on the floor: contact rings there, none in the plain render
+    contact = (full == style.contact).all(axis=2)
+    assert contact.sum() > 10 and ((plain == style.contact).all(axis=2)).sum() == 0
+    toes = project(known.points[0, known.skeleton.num_joints :][-2:], camera_for_frame(cam, known.points[0]), W, H)[0]
+    ys, xs = np.nonzero(contact)
+    assert min(np.hypot(xs - toes[0, 0], ys - toes[0, 1]).min(), np.hypot(xs - toes[1, 0], ys - toes[1, 1]).min()) < 8
 
 
 def test_tracking_camera_keeps_a_walking_avatar_centred(service):
@@ -213,7 +219,7 @@ def test_tracking_camera_keeps_a_walking_avatar_centred(service):
     travel = np.linalg.norm(fr.joints[last, 0] - fr.joints[first, 0])
     assert travel > 1.0  # the walker really goes somewhere
     W, H = 160, 120
-    style = Style(show_grid=False, show_shadow=False)
+    style = Style(show_grid=False, show_shadow=False, show_contacts=False)
 
     def centre_of_avatar(cam, i):
         img = service.render(RenderJob(fr.skeleton, fr.points[i], cam, (W, H), style, fr.floor))

@@ -36,8 +36,11 @@ class AvatarFrames:
 
     @property
     def floor(self) -> float:
-        """Ground height: the lowest point over the clip, metres."""
-        return float(self.points[..., 1].min()) if self.points.size else 0.0
+        """Ground height, metres: the 10th percentile of each frame's lowest point (a
+        planted foot), so one stray low frame does not sink the ground for the clip."""
+        if not self.points.size:
+            return 0.0
+        return float(np.percentile(self.points[..., 1].min(axis=1), 10))
 
 
 def metres_per_unit_guess(motion) -> float:

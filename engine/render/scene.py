@@ -5,7 +5,9 @@ Geometry is built once per skeleton; each frame only the instance matrices chang
 open 8-sided cylinder from parent to child and every joint a low-poly sphere of the
 same radius, so bone + joints read as capsules. All bones are ONE instanced mesh
 (one draw call); the joints another; the ground shadow (bones and joints flattened
-onto the floor along the light) two more, and the grid one.
+onto the floor along the light) two more, the grid one, and the contact cue one
+(a ring on the floor under every point within a few centimetres of it: planted feet,
+and foot skating, show at a glance).
 
 Everything is drawn with pyrender's FLAT shader (a colour per vertex, no lighting
 maths: the PBR shader costs ~3x the frame on llvmpipe). The avatar still looks lit:
@@ -122,6 +124,31 @@ def joint_matrices(points: np.ndarray, radius: float, to_light=(0.0, 0.0, 1.0)) 
     return m
 
 
+def _ring(sides: int = 16, inner: float = 0.6) -> trimesh.Trimesh:
+    """A flat ring of outer radius 1 in the y = 0 plane (facing up)."""
+    a = np.linspace(0, 2 * np.pi, sides, endpoint=False)
+    ring = np.stack([np.cos(a), np.zeros(sides), np.sin(a)], axis=1)
+    v = np.concatenate([ring, ring * inner])
+    i = np.arange(sides)
+    j = (i + 1) % sides
+    faces = np.concatenate([np.stack([i, j + sides, j], 1), np.stack([i, i + sides, j + sides], 1)])
+    return trimesh.Trimesh(vertices=v, faces=faces, process=False)
+
+
+def contact_matrices(points: np.ndarray, floor: float, height: float, radius: float) -> np.ndarray:
+    """(N, 4, 4): a ring on the floor under each point within `height` of it, else nothing
+    (a zero matrix: the instance collapses to a point and draws no pixels)."""
+    near = points[:, 1] - floor < height
+    m = np.zeros((len(points), 4, 4))
+    m[near, 0, 0] = m[near, 2, 2] = radius
+    m[near, 1, 1] = 1.0
+    m[near, 0, 3] = points[near, 0]
+    m[near, 1, 3] = floor + 3e-3
+    m[near, 2, 3] = points[near, 2]
+    m[near, 3, 3] = 1.0
+    return m
+
+
 def shadow_projection(floor: float, light_direction) -> np.ndarray:
     """4x4 matrix flattening world points onto y = floor along the light (kept invertible)."""
     d = np.asarray(light_direction, float)
@@ -179,6 +206,10 @@ class AvatarScene:
             ]
             for m in self._shadow_meshes:
                 self.scene.add(m)
+        self._contact_mesh = None
+        if style.show_contacts:
+            self._contact_mesh = _unlit_mesh(_ring(), style.contact, np.repeat(eye[None], n, 0))
+            self.scene.add(self._contact_mesh)
         self.scene.add(self._bone_mesh)
         self.scene.add(self._joint_mesh)
         self._to_light = np.array([0.0, 1.0, 0.0])
@@ -212,6 +243,8 @@ class AvatarScene:
         out = [(self._bone_mesh.primitives[0], bones), (self._joint_mesh.primitives[0], joints)]
         if self._shadow_meshes:
             out += [(self._shadow_meshes[0].primitives[0], self._shadow @ bones), (self._shadow_meshes[1].primitives[0], self._shadow @ joints)]
+        if self._contact_mesh is not None:
+            out.append((self._contact_mesh.primitives[0], contact_matrices(points, self.floor, s.contact_height, s.contact_radius)))
         return out
 
     def set_camera(self, pose: np.ndarray, fov_y_deg: float, znear: float, zfar: float, aspect: float) -> None:

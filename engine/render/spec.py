@@ -16,12 +16,16 @@ class Style:
     joint: tuple[int, int, int] = (236, 120, 72)
     grid: tuple[int, int, int] = (70, 78, 94)
     shadow: tuple[int, int, int] = (22, 24, 30)
+    contact: tuple[int, int, int] = (110, 190, 235)
     bone_radius: float = 0.035
     joint_radius: float = 0.045
     grid_spacing: float = 0.5
     grid_extent: float = 6.0
     show_grid: bool = True
     show_shadow: bool = True
+    show_contacts: bool = True
+    contact_height: float = 0.05  # a point this close to the floor (metres) is in contact
+    contact_radius: float = 0.08
     light_direction: tuple[float, float, float] = (-0.3, -1.0, -0.45)
 
 
