@@ -505,7 +505,7 @@ def convert(motion: Motion, skeleton: str | Skeleton = "human", fps: float | Non
     unit, scale = _unit_guess(L_s, L_t)
     root_scale = L_t / max(L_s, 1e-12)
     if abs(math.log(L_s * scale / L_t)) > math.log(1.6):
-        notes.append(f"no common unit gives a leg length like skeleton {sk.name!r}'s ({L_t:.3g} m); scaled by leg length")
+        notes.append(f"no common unit gives legs like the {sk.name} skeleton's ({L_t:.2f} m); unit taken from the leg-length ratio")
         unit, scale = "?", root_scale
     elif unit != "m":
         notes.append(f"units look like {unit} ({scale:.6g} m per unit)")
@@ -614,6 +614,12 @@ def convert(motion: Motion, skeleton: str | Skeleton = "human", fps: float | Non
     local = np.zeros((lm.shape[0], Jt, 4))
     local[..., 0] = 1.0
     local[:, M] = lm
+
+    if F > 0:  # where the source's ground is, for a person reading the notes (nothing is moved)
+        feet = [ix[n] for n in ("LeftToeBase", "RightToeBase", "LeftFoot", "RightFoot") if n in ix]
+        low = np.median(np.min((gpos[:, feet] @ A.T)[..., 1], axis=1)) * root_scale
+        if not -0.1 <= low <= 0.3:
+            notes.append(f"the feet are about {low:+.2f} m from y = 0 (the source's ground is elsewhere); left as it is")
 
     # ---- report -------------------------------------------------------------------------------
     mapping = {motion.names[int(tsrc[j])]: sk.names[j] for j in range(Jt) if tsrc[j] >= 0}
