@@ -124,27 +124,30 @@ def _avatar(*args, cwd):
     return subprocess.run([sys.executable, "-m", "avatar", *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=120)
 
 
-def test_cli_create_add_info_synth(tmp_path):
+def test_cli_create_add_info_synth(tmp_path, capsys):
+    from avatar.cli import main
+
     dbp = tmp_path / "cli.avdb"
+    # the real entry point once, then the same commands in process (each start costs a second)
     r = _avatar("db", "create", dbp, "--base", WALKS[0], "--fps", "30", "--sigma-factor", "0.1", cwd=ROOT)
     assert r.returncode == 0, r.stderr
-    r = _avatar("db", "add", dbp, WALKS[1], SAMPLE_ARCHIVE / "walk/walk_05_01.bvh", cwd=ROOT)
-    assert r.returncode == 0, r.stderr
-    r = _avatar("db", "info", dbp, "--json", cwd=ROOT)
-    assert r.returncode == 0, r.stderr
-    info = json.loads(r.stdout)
+    assert main(["db", "add", str(dbp), str(WALKS[1]), str(SAMPLE_ARCHIVE / "walk/walk_05_01.bvh")]) == 0
+    capsys.readouterr()
+    assert main(["db", "info", str(dbp), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
     assert info["clips"] == 3 and info["frames"] > 200 and info["transitions"] > 0 and info["scc_frames"] > 0
     assert list(info["stages"]) == ["pairs", "threshold", "local_maxima", "nearby", "contacts", "top_k", "scc"]
     assert info["stages"]["scc"] == info["transitions"]
     assert info["quality"]["natural_velocity_jump_p99"] > 0
     out = tmp_path / "out.bvh"
-    r = _avatar("synth", dbp, "--frames", "200", "--seed", "4", "-o", out, cwd=ROOT)
-    assert r.returncode == 0, r.stderr
+    assert main(["synth", str(dbp), "--frames", "200", "--seed", "4", "-o", str(out)]) == 0
     m = engine.load_bvh(out)
     assert m.num_frames == 200 and np.isfinite(m.rotations).all() and abs(m.fps - 30) < 1e-3
     # errors are one clear line, not a traceback
     (tmp_path / "junk.avdb").write_bytes(b"junk")
-    r = _avatar("db", "info", tmp_path / "junk.avdb", cwd=ROOT)
-    assert r.returncode == 1 and "junk.avdb" in r.stderr and "Traceback" not in r.stderr
-    r = _avatar("synth", tmp_path / "junk.avdb", "--frames", "5", "-o", tmp_path / "x.bvh", cwd=ROOT)
-    assert r.returncode == 1 and "Traceback" not in r.stderr
+    capsys.readouterr()
+    assert main(["db", "info", str(tmp_path / "junk.avdb")]) == 1
+    assert main(["synth", str(tmp_path / "junk.avdb"), "--frames", "5", "-o", str(tmp_path / "x.bvh")]) == 1
+    assert main(["db", "add", str(tmp_path / "junk.avdb"), str(WALKS[0])]) == 1
+    err = capsys.readouterr().err
+    assert err.count("junk.avdb") == 3 and "Traceback" not in err
