@@ -116,6 +116,13 @@ def main() -> int:
             drop(root / name, d)
         t1 = wait_until(lambda: indexed(root, {n for n, _, _ in many}), 300, 0.02)
         took = t1 - t0
+        thumbs_dir = root / ".avatar" / "thumbs"
+        want = MANY + TRIALS + 1  # every drop is distinct content
+        try:
+            t2 = wait_until(lambda: len(list(thumbs_dir.glob("*.png"))) >= want, 120, 0.1)
+            thumbs = f"all {want} thumbnails rendered {t2 - t0:.1f} s after the drop (renderer at nice 10)"
+        except TimeoutError:
+            thumbs = f"{len(list(thumbs_dir.glob('*.png')))} of {want} thumbnails after 120 s (renderer missing or slow)"
     finally:
         proc.terminate()
         proc.wait(30)
@@ -133,6 +140,8 @@ def main() -> int:
     print(f"throughput, {MANY} files ({total_bytes / 1e6:.0f} MB) dropped at once: {took:.2f} s, "
           f"{MANY / took:.1f} files/s, {total_bytes / 1e6 / took:.1f} MB/s")
     print(f"  in-process serial baseline for the same files: {serial:.2f} s -> daemon/baseline = {took / serial:.2f}")
+    print(f"  {thumbs}")
+    print(f"machine load average at the end: {os.getloadavg()[0]:.1f} (2 cores)")
     return 0
 
 

@@ -95,7 +95,12 @@ class Service:
     def run(self) -> int:
         self.lock = archive.DaemonLock(self.root)
         try:
-            self.conn = archive.open_index(self.root)
+            try:
+                self.conn = archive.open_index(self.root)
+            except archive.IndexCorrupt as exc:
+                aside = archive.set_aside_corrupt_index(self.root)
+                log.warning("%s; moved it to %s and rebuilding it from the originals", exc, aside.name)
+                self.conn = archive.open_index(self.root)
             for sub in ("converted", "thumbs"):
                 os.makedirs(os.path.join(self.root, archive.DATA_DIR, sub), exist_ok=True)
             for _ in range(max(1, self.settings.workers)):

@@ -71,6 +71,10 @@ class ArchiveError(RuntimeError):
     """The index cannot be opened or used (missing, newer schema, locked by a daemon)."""
 
 
+class IndexCorrupt(ArchiveError):
+    """The index file is not a readable SQLite database (it can be rebuilt from the originals)."""
+
+
 @dataclass(frozen=True)
 class Entry:
     """One original file of the archive. Paths are relative to the archive root."""
@@ -165,16 +169,19 @@ def open_index(archive_root: str | os.PathLike, readonly: bool = False) -> sqlit
     else:
         path.parent.mkdir(parents=True, exist_ok=True)
         conn = sqlite3.connect(os.fspath(path), timeout=BUSY_TIMEOUT_MS / 1000, isolation_level=None)
-    conn.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
-    if not readonly:
-        conn.execute("PRAGMA journal_mode = WAL")
-        conn.execute("PRAGMA synchronous = NORMAL")
-        conn.executescript("BEGIN IMMEDIATE;" + _SCHEMA + "COMMIT;")
     try:
+        conn.execute(f"PRAGMA busy_timeout = {BUSY_TIMEOUT_MS}")
+        if not readonly:
+            conn.execute("PRAGMA journal_mode = WAL")
+            conn.execute("PRAGMA synchronous = NORMAL")
+            conn.executescript("BEGIN IMMEDIATE;" + _SCHEMA + "COMMIT;")
         row = conn.execute("SELECT value FROM meta WHERE key = 'schema'").fetchone()
+    except sqlite3.OperationalError as exc:
+        conn.close()
+        raise ArchiveError(f"{path}: {exc}") from None
     except sqlite3.DatabaseError as exc:
         conn.close()
-        raise ArchiveError(f"{path}: not an avatar index ({exc})") from None
+        raise IndexCorrupt(f"{path}: not an avatar index ({exc})") from None
     if row is None or row[0] > SCHEMA_VERSION:
         conn.close()
         raise ArchiveError(f"{path}: index schema {row and row[0]} is newer than this avatar ({SCHEMA_VERSION})")
@@ -299,6 +306,19 @@ def set_thumbnail(conn: sqlite3.Connection, sha256: str, thumbnail_path: str | N
 
 def sha256_in_use(conn: sqlite3.Connection, sha256: str) -> bool:
     return conn.execute("SELECT 1 FROM entries WHERE sha256 = ? LIMIT 1", (sha256,)).fetchone() is not None
+
+
+def set_aside_corrupt_index(archive_root: str | os.PathLike) -> Path:
+    """Rename an unreadable index (and its -wal/-shm) out of the way; the daemon rebuilds it
+    from the originals. Returns the new name of the index file."""
+    path = index_path(archive_root)
+    aside = path.with_name(f"{path.name}.corrupt-{time.strftime('%Y%m%dT%H%M%S')}")
+    for suffix in ("", "-wal", "-shm"):
+        try:
+            os.replace(f"{path}{suffix}", f"{aside}{suffix}")
+        except FileNotFoundError:
+            pass
+    return aside
 
 
 # --------------------------------------------------------------------------- the daemon's lock

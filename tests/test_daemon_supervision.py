@@ -97,3 +97,23 @@ def test_polling_mode(tmp_path):
     finally:
         svc.stop()
         t.join(20)
+
+
+def test_an_unreadable_index_is_set_aside_and_rebuilt_from_the_originals(tmp_path, caplog):
+    caplog.set_level(logging.INFO, logger="avatar.daemon")
+    shutil.copy(sample_files()[0], tmp_path / "a.bvh")
+    (tmp_path / ".avatar").mkdir()
+    archive.index_path(tmp_path).write_bytes(b"this is not SQLite" * 100)
+    try:
+        archive.open_index(tmp_path, readonly=True)
+        raise AssertionError("a garbage index opened")
+    except archive.IndexCorrupt:
+        pass
+    svc, t = _run(tmp_path)
+    try:
+        _wait(lambda: _status(tmp_path, "a.bvh") == "ok")
+        assert "rebuilding it from the originals" in caplog.text
+        assert [p.name for p in (tmp_path / ".avatar").glob("index.sqlite.corrupt-*")]
+    finally:
+        svc.stop()
+        t.join(20)
