@@ -267,7 +267,11 @@ CONVENTIONS = {
         ("*finger3-1.{S}", "wrist.{S}", "knuckle", "{Side}HandMiddle1"),
     ],
 }
-CONVENTION_LABEL = {"biovision-mocapbank": "biovision"}
+CONVENTIONS["mixamo7"] = [  # a numbered namespace (mixamorig7:)
+    (n.replace("mixamorig:", "mixamorig7:"), None if p is None else p.replace("mixamorig:", "mixamorig7:"), pt, c)
+    for n, p, pt, c in CONVENTIONS["mixamo"]
+]
+CONVENTION_LABEL = {"biovision-mocapbank": "biovision", "mixamo7": "mixamo"}
 
 
 def _expand(spec):
