@@ -17,7 +17,7 @@ Runs alternate ours and floor so machine load hits both alike; medians and minim
 from __future__ import annotations
 
 import argparse
-import io
+import os
 import statistics
 import sys
 import time
@@ -72,7 +72,7 @@ def stages(path: Path, repeat: int) -> dict[str, float]:
     half = np.full((m.num_frames, m.num_joints, 3), 0.3)
     out = {"rows (np.loadtxt)": [], "from_euler (all joints)": [], "forward kinematics": []}
     for _ in range(repeat):
-        out["rows (np.loadtxt)"].append(timed(lambda: np.loadtxt(io.StringIO(body), comments=None, ndmin=2, quotechar=None))[0])
+        out["rows (np.loadtxt)"].append(timed(lambda: np.loadtxt(body.split("\n"), comments=None, ndmin=2, quotechar=None))[0])
         out["from_euler (all joints)"].append(timed(lambda: quat.from_half_euler(half, "ZYX"))[0])
         out["forward kinematics"].append(timed(lambda: kinematics.forward_kinematics(m.rotations, m.root, m.offsets, m.parents))[0])
     return {k: 1e3 * statistics.median(v) for k, v in out.items()}
@@ -90,6 +90,7 @@ def main() -> int:
     data = path.read_bytes()
     motion_text = motion_text_of(data)
     m = engine.load_bvh(path)
+    print(f"load average {' '.join(f'{x:.1f}' for x in os.getloadavg())} on {os.cpu_count()} cores")
     print(f"file {path} ({len(data) / 1e6:.2f} MB, {m.num_frames} frames, {m.num_joints} joints, {len(motion_text.split())} values)")
     # exactness first: our rows are the floor's numbers, bit for bit
     assert np.array_equal(bvh_module._parse_numbers(motion_text, sum(map(len, m.channels)), None, 1).ravel(), floor(motion_text))
@@ -117,8 +118,10 @@ def main() -> int:
             t_b, channels = timed(lambda: bvh03_all_channels(data.decode("utf-8")))
             flat = np.concatenate([np.array(joint, dtype=float) for joint in channels], axis=1).ravel()
             assert np.array_equal(flat, floor(motion_text)), "bvh 0.3 read different numbers"
-            speedup = t_b / med_ours
-            print(f"bvh03  Bvh + frames_joint_channels, all joints   {t_b:7.2f} s (once)")
+            # ours again right after, so machine load during the long run weighs on both sides
+            after = statistics.median(timed(lambda: ours(path))[0] for _ in range(7))
+            speedup = t_b / ((med_ours + after) / 2)
+            print(f"bvh03  Bvh + frames_joint_channels, all joints   {t_b:7.2f} s (once); ours right after: {after * 1e3:.1f} ms")
             print(f"ratio  bvh03 / ours             {speedup:7.0f}x   (target >= {BVH03_TARGET:.0f}x: {'met' if speedup >= BVH03_TARGET else 'MISSED'})")
             ok = ok and speedup >= BVH03_TARGET
     print("bvh_io:", "targets met" if ok else "a target was MISSED")

@@ -10,7 +10,6 @@ slow line-by-line scan runs only to say where a broken file is broken.
 
 from __future__ import annotations
 
-import io
 import math
 import os
 import re
@@ -380,7 +379,7 @@ def _parse_numbers(body: str, C: int, path, first_line: int) -> np.ndarray:
     try:
         with _warnings.catch_warnings():
             _warnings.simplefilter("ignore")  # "input contained no data" is handled below
-            vals = np.loadtxt(io.StringIO(body), dtype=float, comments=None, ndmin=2, quotechar=None)
+            vals = np.loadtxt(body.split("\n"), dtype=float, comments=None, ndmin=2, quotechar=None)
     except ValueError:
         vals = None
     if vals is None or (vals.size and vals.shape[1] != C) or not np.isfinite(vals).all():
