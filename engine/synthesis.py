@@ -234,6 +234,7 @@ class Walker:
         self._off, self._s = blend.Offset.none(db.rotations.shape[1]), 10**6
         self._since = self._dwell
         self._request: Choice | None = None
+        self._request_at = 0
         self.frames_shown = 1
 
     def pose(self, jumped: bool = False) -> Pose:
@@ -250,13 +251,17 @@ class Walker:
         f = self.frame
         u = float(self._rng.random())
         r = self._request
-        if r is not None and f == r.source:
-            g = r.target
-            self._request = None
-        elif r is not None:
-            g = _next(self._T, f, u, False)
-            if g != f + 1:  # the clip ran out before the requested jump
+        if r is not None:
+            want = int(r.path[self._request_at]) if self._request_at < len(r.path) else -1
+            a, b = self._T.indptr[f], self._T.indptr[f + 1]
+            if self._request_at <= r.frames_ahead and want in self._T.targets[a:b]:
+                g = want
+                self._request_at += 1
+                if self._request_at > r.frames_ahead:
+                    self._request = None  # the jump is taken
+            else:  # the walk is not where the choice was made: forget it
                 self._request = None
+                g = _next(self._T, f, u, self._since >= self._dwell)
         else:
             g = _next(self._T, f, u, self._since >= self._dwell)
         jumped = g != f + 1
@@ -277,8 +282,11 @@ class Walker:
         return choices(self.db, self.frame, k, horizon, path_time, self.position, self.facing)
 
     def request(self, choice: Choice | None) -> None:
-        """Take `choice` when the walk reaches its source (None cancels a request)."""
+        """Follow `choice` (from this walker's choices() at its current frame): the clip to
+        its source, then its jump. None cancels. A choice made elsewhere is dropped at the
+        first frame that does not fit."""
         self._request = choice
+        self._request_at = 0
 
 
 # ---- quality --------------------------------------------------------------------------------

@@ -123,3 +123,17 @@ def test_empty_graph_is_a_clear_error(tmp_path):
         synthesis.random_walk(tiny, 10)
     with pytest.raises(ValueError, match="empty"):
         synthesis.Walker(tiny)
+
+
+def test_a_stale_request_is_dropped_not_followed(db):
+    w = synthesis.Walker(db, seed=2)
+    cs = []
+    while not cs:
+        w.step()
+        cs = w.choices(k=1)
+    c = cs[0]
+    for _ in range(c.frames_ahead + 3):  # walk past the choice's source first
+        w.step()
+    w.request(c)
+    w.step()
+    assert w._request is None  # dropped: the walker is no longer where the choice was made
