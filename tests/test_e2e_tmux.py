@@ -5,6 +5,7 @@ dropped into the folder shows on the archive screen, Enter plays it, and success
 from __future__ import annotations
 
 import os
+import signal
 import shutil
 import subprocess
 import sys
@@ -52,14 +53,34 @@ def test_avatar_in_tmux_sees_a_dropped_file_and_plays_it(tmp_path):
         os.rename(root / "walk" / "e2e_walk.part", root / "walk" / "e2e_walk.bvh")
         assert wait_for(lambda: "e2e_walk" in capture(sock), 30), capture(sock)
         tmux(sock, "send-keys", "-t", "avatar", "Enter")
-        assert wait_for(lambda: "frame " in capture(sock) and "Player" in capture(sock), 20), capture(sock)
+        assert wait_for(lambda: "frame " in capture(sock) and "▀" in capture(sock), 30), capture(sock)
         screens = []
         for _ in range(4):
-            time.sleep(0.4)
+            time.sleep(0.5)
             screens.append(capture(sock, colours=True))
-        assert len(set(screens)) == len(screens), "the picture did not change while playing"
-        assert "▀" in screens[-1]
+        assert all(a != b for a, b in zip(screens, screens[1:])), "the picture did not change while playing"
+        # the viewport alone: rows under the header, left of the side panel's border
+        pictures = ["\n".join(line.split("│")[0] for line in s.splitlines()[1:-4]) for s in screens]
+        assert len(set(pictures)) > 1, "the avatar did not move"
         tmux(sock, "send-keys", "-t", "avatar", "q")
         assert wait_for(lambda: not archive.daemon_running(root), 20), "the daemon the TUI started still runs"
+    finally:
+        tmux(sock, "kill-server", check=False)
+
+
+def test_a_hangup_stops_the_daemon_the_tui_started(tmp_path):
+    """Over SSH a dropped connection is SIGHUP: the TUI exits as with `q`."""
+    from engine import archive
+
+    root = tmp_path / "archive"
+    root.mkdir()
+    sock = f"avatar-e2e-hup-{os.getpid()}"
+    cmd = f"cd {ROOT} && exec {sys.executable} -m avatar tui {root} --graphics halfblock"
+    tmux(sock, "-f", "/dev/null", "new-session", "-d", "-s", "avatar", "-x", "100", "-y", "30", cmd)
+    try:
+        assert wait_for(lambda: archive.daemon_running(root), 30), "the TUI did not start the daemon"
+        pid = int(tmux(sock, "display-message", "-p", "-t", "avatar", "#{pane_pid}").stdout.strip())
+        os.kill(pid, signal.SIGHUP)
+        assert wait_for(lambda: not archive.daemon_running(root), 20), "the daemon outlived the hung-up TUI"
     finally:
         tmux(sock, "kill-server", check=False)

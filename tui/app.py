@@ -59,13 +59,15 @@ class AvatarApp(App):
     ]
 
     def __init__(self, archive_root: str | Path = "archive", graphics: str = "halfblock", clock: Clock = real_clock,
-                 start_daemon: bool = True, renderer: str = "auto", default_database: bool = True) -> None:
+                 start_daemon: bool = True, renderer: str = "auto", default_database: bool = True,
+                 start_screen: str = "archive") -> None:
         super().__init__()
         self.archive_root = Path(archive_root).resolve()
         self.graphics = graphics
         self.clock = clock
         self.want_daemon = start_daemon
         self.want_default_database = default_database
+        self.start_screen = start_screen
         self.feed = archive_feed.ArchiveFeed(self.archive_root)
         self.entries: list = []
         self.render_thread = RenderThread(prefer=renderer)
@@ -82,7 +84,7 @@ class AvatarApp(App):
         from .session import DatabaseSession
 
         self.session = DatabaseSession(self)
-        self.action_show("archive")
+        self.action_show(self.start_screen)
         self.poll_archive()
         self.set_interval(POLL_SECONDS, self.poll_archive)
         if self.want_default_database:

@@ -72,8 +72,14 @@ class RenderThread:
             self._thread.join(timeout=2.0)
 
     def _run(self) -> None:
-        renderer = None
-        size = None
+        # make the renderer at once (OpenGL start-up takes seconds), not on the first frame
+        size = (160, 90)
+        try:
+            renderer = make_renderer(*size, self.prefer)
+            self.renderer_name = getattr(renderer, "name", type(renderer).__name__)
+        except Exception as exc:
+            self.error = f"{type(exc).__name__}: {exc}"
+            renderer = size = None
         while True:
             with self._cond:
                 while not self._pending and not self._stop:

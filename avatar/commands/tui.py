@@ -12,6 +12,9 @@ def add_parser(sub) -> None:
                    help="how to draw the avatar: terminal graphics, or coloured half-blocks (works everywhere, "
                         "also under tmux and SSH); auto asks the terminal")
     p.add_argument("--no-daemon", action="store_true", help="do not start the archive daemon")
+    p.add_argument("--screen", choices=("auto", "archive", "databases", "player", "synthesis", "steering"), default="auto",
+                   help="the first screen; auto: synthesis when the archive has walk or run clips (the default "
+                        "database is built from them at first start), else the archive")
     p.add_argument("--renderer", choices=("auto", "sketch"), default="auto",
                    help="auto: the OpenGL renderer when it works, else a stick figure; sketch: always the stick figure")
     p.set_defaults(run=run)
@@ -32,6 +35,21 @@ def run(args) -> int:
     from tui.widgets.viewport import resolve_graphics
     from tui.app import AvatarApp
 
-    app = AvatarApp(root, graphics=resolve_graphics(graphics), start_daemon=not args.no_daemon, renderer=args.renderer)
+    screen = args.screen
+    if screen == "auto":
+        has_clips = any(any((root / c).glob("*.bvh")) for c in ("walk", "run"))
+        screen = "synthesis" if has_clips or (root / ".avatar" / "default.avdb").is_file() else "archive"
+    app = AvatarApp(root, graphics=resolve_graphics(graphics), start_daemon=not args.no_daemon, renderer=args.renderer,
+                    start_screen=screen)
+    # a dropped SSH connection (SIGHUP) or a kill (SIGTERM) exits like `q` does, so the
+    # daemon this TUI started is stopped; atexit catches the rest
+    import atexit
+    import signal
+
+    from tui import archive_feed
+
+    for sig in (signal.SIGHUP, signal.SIGTERM):
+        signal.signal(sig, lambda *_: app.exit())
+    atexit.register(lambda: archive_feed.stop_daemon(app.daemon_process))
     app.run()
     return 0

@@ -52,6 +52,8 @@ class DatabasesScreen(Screen):
         table = self.query_one("#db-stats", DataTable)
         table.add_columns("statistic", "value")
         self.refresh_view()
+        if self.session.history:  # what happened before this screen was first shown
+            self.on_progress(self.session.history[-1])
 
     @property
     def session(self):
