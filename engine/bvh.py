@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import warnings as _warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +35,7 @@ _MOTION_LINE = re.compile(r"^[ \t\f\v]*MOTION\b[^\n]*", re.IGNORECASE | re.MULTI
 _FRAMES = re.compile(r"\s*Frames\s*:?\s*(\S*)\s*", re.IGNORECASE)
 _FRAME_TIME = re.compile(r"\s*Frame\s*Time\s*:?\s*(\S*)\s*", re.IGNORECASE)
 _UNWRITABLE = re.compile(r"[{}\x00-\x08\x0a-\x1f\x7f\x85\u2028\u2029]")
+_NON_SPACE = re.compile(r"\S")
 _HALF_DEGREE = math.pi / 360.0  # degrees -> half-angle radians (bit-for-bit deg2rad / 2)
 
 
@@ -376,17 +376,15 @@ def _motion_header(rest: str, lineno: int, path) -> tuple[int, int, float, int, 
 
 def _parse_numbers(body: str, C: int, path, first_line: int) -> np.ndarray:
     """The motion rows as an (F, C) float array; strict about shape and values."""
+    if not _NON_SPACE.search(body):  # (and loadtxt never warns "input contained no data")
+        raise BvhError(path, first_line, "no frames of motion data")
     try:
-        with _warnings.catch_warnings():
-            _warnings.simplefilter("ignore")  # "input contained no data" is handled below
-            vals = np.loadtxt(body.split("\n"), dtype=float, comments=None, ndmin=2, quotechar=None)
+        vals = np.loadtxt(body.split("\n"), dtype=float, comments=None, ndmin=2, quotechar=None)
     except ValueError:
         vals = None
-    if vals is None or (vals.size and vals.shape[1] != C) or not np.isfinite(vals).all():
+    if vals is None or vals.shape[1] != C or not np.isfinite(vals).all():
         _diagnose_rows(body, C, path, first_line)
         raise BvhError(path, first_line, "motion data could not be read as numbers")  # pragma: no cover
-    if vals.size == 0:
-        raise BvhError(path, first_line, "no frames of motion data")
     return vals
 
 
