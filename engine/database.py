@@ -201,12 +201,9 @@ def prepare_clip(motion: Motion, settings: Settings) -> tuple[list[tuple[Motion,
     Returns the kept segments [(motion at settings.fps, (start, stop) source frames)] and
     the names of joints found to flip. Outlier frames (e.g. a synthetic T-pose) are cut out;
     the clip is split around interior ones."""
-    import engine
+    from .retarget import to_maximal
 
-    m = motion
-    to_maximal = getattr(engine, "to_maximal", None)
-    if to_maximal is not None:
-        m = to_maximal(m)
+    m = to_maximal(motion)
     flips: tuple[str, ...] = ()
     segments = [(0, m.num_frames)]
     if settings.clean:
@@ -222,27 +219,9 @@ def prepare_clip(motion: Motion, settings: Settings) -> tuple[list[tuple[Motion,
 
 
 def _resample(m: Motion, fps: float) -> Motion:
-    try:
-        from .resample import resample  # engine.resample (the converter's), when it exists
-    except ImportError:
-        resample = _resample_simple
-    if abs(m.fps - fps) < 1e-6 * fps:
-        return m
-    return resample(m, fps)
+    from .resample import resample
 
-
-def _resample_simple(m: Motion, fps: float) -> Motion:
-    """Stand-in until engine.resample lands: slerp rotations, lerp root, at times k / fps."""
-    n = max(int(np.floor(m.duration * fps + 1e-6)), 1)
-    t = np.arange(n) / fps / m.frame_time
-    i0 = np.clip(np.floor(t).astype(int), 0, m.num_frames - 1)
-    i1 = np.minimum(i0 + 1, m.num_frames - 1)
-    a = (t - i0)[:, None]
-    q0 = m.rotations[i0]
-    q1 = m.rotations[i1]
-    rot = quat.slerp(q0, q1, np.broadcast_to(a, q0.shape[:2]))
-    root = m.root[i0] * (1 - a) + m.root[i1] * a
-    return m.replace(rotations=rot, root=root, translations=None, frame_time=1.0 / fps)
+    return m if abs(m.fps - fps) < 1e-6 * fps else resample(m, fps)
 
 
 def _clip_contacts(m: Motion, s: Settings) -> np.ndarray:
@@ -255,9 +234,11 @@ def _clip_contacts(m: Motion, s: Settings) -> np.ndarray:
 
 
 # ---- create and add --------------------------------------------------------------------------
-def _prepare_all(clips, settings):
+def _prepare_all(clips, settings, progress=None):
     rows, flips = [], set()
-    for name, motion in clips:
+    for n, (name, motion) in enumerate(clips):
+        if progress is not None:
+            progress(0.3 * n / max(len(clips), 1), f"converting {name}")
         segs, f = prepare_clip(motion, settings)
         flips.update(f)
         for n, (m, rng) in enumerate(segs):
@@ -266,11 +247,14 @@ def _prepare_all(clips, settings):
     return rows, flips
 
 
-def create_database(base, settings: Settings | None = None, name: str = "base") -> Database:
-    """A database from a base motion (a Motion, or a list of (name, Motion))."""
+def create_database(base, settings: Settings | None = None, name: str = "base", progress=None) -> Database:
+    """A database from a base motion (a Motion, or a list of (name, Motion)).
+
+    progress(fraction, what), if given, is called as the work goes on (from the calling
+    thread); an exception raised from it stops the build and propagates (a cancel)."""
     settings = settings or Settings()
     clips = [(name, base)] if isinstance(base, Motion) else list(base)
-    rows, flips = _prepare_all(clips, settings)
+    rows, flips = _prepare_all(clips, settings, progress)
     if not rows:
         raise DatabaseError(None, "the base motion has no usable frames")
     m0 = rows[0][1]
@@ -282,23 +266,24 @@ def create_database(base, settings: Settings | None = None, name: str = "base") 
         np.zeros((0, 2), bool), weights, np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0, np.float32),
         {k: 0 for k in motion_graph.STAGES[:5]}, tuple(f"joint {n} flips: weight 0" for n in sorted(flips)),
     )
+    rot, root, starts = _stack(empty, rows)
+    X = _features(rot, root, starts, settings, weights)
     if settings.sigma == 0:
-        rot, root, starts = _stack(empty, rows)
-        X = _features(rot, root, starts, settings, weights)
         sigma = settings.sigma_factor * motion_graph.mean_distance(X, starts)
         if not sigma > 0:
             raise DatabaseError(None, "the base motion does not move: its mean frame distance is 0")
         empty = dataclasses.replace(empty, settings=dataclasses.replace(settings, sigma=float(sigma)))
-    return _append(empty, rows, set())
+    return _append(empty, rows, set(), progress, X)
 
 
-def add_clips(db: Database, clips) -> Database:
-    """A new database with more clips: [(name, Motion)]. Only new pairs are computed."""
-    rows, flips = _prepare_all(list(clips), db.settings)
+def add_clips(db: Database, clips, progress=None) -> Database:
+    """A new database with more clips: [(name, Motion)]. Only new pairs are computed.
+    progress: as for create_database."""
+    rows, flips = _prepare_all(list(clips), db.settings, progress)
     for label, m, _ in rows:
         if tuple(m.names) != db.names or not np.array_equal(m.parents, db.parents):
             raise DatabaseError(None, f"{label}: its skeleton differs from the database's ({len(m.names)} joints vs {len(db.names)})")
-    return _append(db, rows, flips)
+    return _append(db, rows, flips, progress)
 
 
 #: Settings that only change the last pruning steps or the blending: no distances to recompute.
@@ -325,16 +310,18 @@ def _stack(db, rows):
     return rot, root, starts
 
 
-def _append(db: Database, rows, flips) -> Database:
+def _append(db: Database, rows, flips, progress=None, new_feat=None) -> Database:
     s = db.settings
     if not rows:
         return db
     rot, root, starts = _stack(db, rows)
     cont = np.concatenate([db.contacts] + [_clip_contacts(m, s) for _, m, _ in rows])
-    new_feat = _features(rot[db.num_frames:], root[db.num_frames:], starts[db.num_clips:] - db.num_frames, s, db.weights)
+    if new_feat is None:
+        new_feat = _features(rot[db.num_frames:], root[db.num_frames:], starts[db.num_clips:] - db.num_frames, s, db.weights)
     X = np.concatenate((db.features, new_feat)) if db.num_frames else new_feat
+    step = None if progress is None else (lambda f: progress(0.3 + 0.7 * f, "transitions"))
     cand = motion_graph.build_candidates(
-        X, starts, contacts.contact_state(cont), s.sigma, s.threshold, s.min_jump_frames, new_from=db.num_frames
+        X, starts, contacts.contact_state(cont), s.sigma, s.threshold, s.min_jump_frames, new_from=db.num_frames, progress=step
     )
     src = np.concatenate((db.cand_src, cand.src))
     dst = np.concatenate((db.cand_dst, cand.dst))

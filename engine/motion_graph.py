@@ -226,11 +226,13 @@ def build_candidates(
     new_from: int = 0,
     block_rows: int = 1024,
     workers: int | None = None,
+    progress=None,
 ) -> Candidates:
     """Transitions that pass threshold, local maxima, nearby and contact rules.
 
     new_from > 0 computes only pairs touching frames >= new_from (an incremental add: the
-    pairs among earlier frames are already known). Counts cover the computed pairs only."""
+    pairs among earlier frames are already known). Counts cover the computed pairs only.
+    progress(fraction) is called from this thread as blocks finish; raise from it to stop."""
     X = np.asarray(features, dtype=np.float32)
     F = len(X)
     starts = np.asarray(starts, dtype=np.int64)
@@ -250,12 +252,27 @@ def build_candidates(
         r0, r1 = rr
         return _block(L, R, r0, r1, lo_of(r0), own_below, dmax, first, last, bufs)
 
+    work = np.array([(F - lo_of(r0)) * (r1 - r0) for r0, r1 in rows], dtype=float)
+    done = np.cumsum(work) / max(work.sum(), 1.0)
+    parts = []
     with blas_threads(1 if workers > 1 else (os.cpu_count() or 1)):
         if workers > 1 and len(rows) > 1:
             with ThreadPoolExecutor(workers) as pool:
-                parts = list(pool.map(run, rows))
+                futures = [pool.submit(run, rr) for rr in rows]
+                try:
+                    for n, fut in enumerate(futures):
+                        parts.append(fut.result())
+                        if progress is not None:
+                            progress(float(done[n]))
+                except BaseException:
+                    for fut in futures:
+                        fut.cancel()
+                    raise
         else:
-            parts = [run(rr) for rr in rows]
+            for n, rr in enumerate(rows):
+                parts.append(run(rr))
+                if progress is not None:
+                    progress(float(done[n]))
     k = np.concatenate([p[0] for p in parts])
     j = np.concatenate([p[1] for p in parts])
     s = np.concatenate([p[2] for p in parts])

@@ -151,3 +151,21 @@ def test_cli_create_add_info_synth(tmp_path, capsys):
     assert main(["db", "add", str(tmp_path / "junk.avdb"), str(WALKS[0])]) == 1
     err = capsys.readouterr().err
     assert err.count("junk.avdb") == 3 and "Traceback" not in err
+
+
+def test_progress_reports_and_cancels():
+    seen = []
+    clips = [(p.name, engine.load_bvh(p)) for p in WALKS]
+    database.create_database(clips, progress=lambda f, what: seen.append((f, what)))
+    fr = [f for f, _ in seen]
+    assert fr == sorted(fr) and fr[-1] == pytest.approx(1.0) and any("walk_07_01" in w for _, w in seen)
+
+    class Cancelled(Exception):
+        pass
+
+    def stop(f, what):
+        if what == "transitions":
+            raise Cancelled
+
+    with pytest.raises(Cancelled):
+        database.create_database(clips, progress=stop)
