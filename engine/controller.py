@@ -10,8 +10,9 @@ frame). Each `step()` plays one database frame:
    clip ends, the controller builds a query (the current frame's foot/hip features
    plus the predicted trajectory in character space) and searches the
    MatchingDatabase. It jumps only when the best frame beats carrying on.
-3. Jumps are hidden by inertialization: the offset between the frame that would
-   have played and the new one decays on a spring (halflife `blend_halflife`).
+3. Jumps are hidden by engine.blend's inertialization (the synthesis issue's blend):
+   the offset between the frame that would have played and the new one, and their
+   velocity difference, decay to zero over `blend_time` along its quintic.
 4. The character's world ground position and facing advance by the played frame's
    own root motion, then are pulled a bounded amount towards the simulation point
    (Holden's adjustment and clamping), so steering is exact even where the
@@ -26,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import quat
+from . import blend, quat
 from .matching import (
     TRAJECTORY_TIMES,
     MatchingDatabase,
@@ -44,8 +45,8 @@ LN2 = float(np.log(2.0))
 
 @dataclass(frozen=True)
 class ControllerSettings:
-    search_interval: int = 3  # frames between searches (0.1 s at 30 fps)
-    blend_halflife: float = 0.1  # s, inertialization
+    search_interval: int = 6  # frames between searches (0.2 s at 30 fps); a goal change searches at once
+    blend_time: float = 1.0 / 3.0  # s, engine.blend's inertialization window (the database default)
     simulation_halflife: float = 0.27  # s, the simulation point's velocity spring
     turn_halflife: float = 0.2  # s, its facing spring
     adjust_halflife: float = 0.2  # s, character pulled towards the simulation
@@ -103,12 +104,13 @@ def spring_angle_step(angle: float, angvel: float, goal: float, halflife: float,
     return goal + e * (j0 + j1 * dt), e * (angvel - j1 * y * dt)
 
 
-def _decay(x: np.ndarray, v: np.ndarray, halflife: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Decay an offset (and its velocity) to zero on a critically damped spring."""
-    y = halflife_to_damping(halflife) / 2.0
-    j1 = v + x * y
-    e = np.exp(-y * dt)
-    return e * (x + j1 * dt), e * (v - j1 * y * dt)
+def blend_track(db: MatchingDatabase) -> blend.RootTrack:
+    """engine.blend's per-frame root description, in this controller's terms: joint 0
+    blends as the hips' rotation in character space, the height as the hips' height."""
+    first = np.zeros(db.num_frames, dtype=bool)
+    first[db.range_starts] = True
+    zeros = np.zeros(db.num_frames)
+    return blend.RootTrack(db.heading, db.ground, db.hips_height, db.hips_relative, np.zeros((db.num_frames, 2)), zeros, first)
 
 
 class SteeringController:
@@ -143,12 +145,11 @@ class SteeringController:
         self.sim_heading = float(heading)
         self.sim_angular_velocity = 0.0
         J = db.rotations.shape[1]
-        self.offset_x = np.zeros((J, 3))  # rotation offsets as rotation vectors (joint 0: hips in character space)
-        self.offset_v = np.zeros((J, 3))
-        self.height_x = 0.0
-        self.height_v = 0.0
-        self.sway_x = np.zeros(2)  # offset of the hips' sway (character space), blended like the joints
-        self.sway_v = np.zeros(2)
+        self._track = blend_track(db)
+        self._blend_frames = max(0, int(round(self.settings.blend_time * db.fps)))
+        self._offset = blend.Offset.none(J)  # the running inertialization (engine.blend)
+        self._since_jump = 10**6  # frames since it began
+        self._sway0 = np.zeros((2, 2))  # the same for the hips' sway off the ground track: (x0, v0)
         self.frames_since_search = 0
         self.force_search = True
         self.path: Path | None = None
@@ -205,18 +206,17 @@ class SteeringController:
             best = matching_search(db, query, current=self.frame, ignore_surrounding=s.ignore_surrounding)
             carry_on = np.inf if at_end else frame_cost(db, nxt, query)
             if best.cost + s.transition_cost < carry_on:
+                # at a clip's end nothing follows: blend from the frame shown now
                 self._transition(src=self.frame if at_end else nxt, dst=best.frame)
                 jumped = True
                 self.num_jumps += 1
                 nxt = best.frame
         self._advance_root(nxt, jumped)
+        if not jumped:
+            self._since_jump = min(self._since_jump + 1, 10**6)
         self.frame = nxt
         self._adjust_towards_simulation(dt)
         pose = self._pose()
-        self.offset_x, self.offset_v = _decay(self.offset_x, self.offset_v, s.blend_halflife, dt)
-        self.height_x, self.height_v = _decay(np.array(self.height_x), np.array(self.height_v), s.blend_halflife, dt)
-        self.height_x, self.height_v = float(self.height_x), float(self.height_v)
-        self.sway_x, self.sway_v = _decay(self.sway_x, self.sway_v, s.blend_halflife, dt)
         self._last_searched, self._last_jumped = searched, jumped
         return pose
 
@@ -322,27 +322,19 @@ class SteeringController:
         self.sim_heading = float(wrap_angle(self.sim_heading))
 
     def _transition(self, src: int, dst: int) -> None:
-        """Inertialize from database frame `src` (what would have played) to `dst`."""
-        db = self.db
-        r_src = db.rotations[src].copy()
-        r_dst = db.rotations[dst].copy()
-        r_src[0], r_dst[0] = db.hips_relative[src], db.hips_relative[dst]
-        w_src, w_dst = db.angular_velocity[src], db.angular_velocity[dst]
-        # current offset applied to the source, re-expressed against the destination
-        cur = quat.mul(quat.exp(self.offset_x), r_src)
-        self.offset_x = quat.log(quat.mul(cur, quat.conj(r_dst)))
-        self.offset_v = self.offset_v + w_src - w_dst
-        # (joint 0's angular velocity is of local hips; close enough for the blend's velocity term)
-        self.height_x += db.hips_height[src] - db.hips_height[dst]
-        h = db.hips_height
-        v_src = (h[src] - h[src - 1]) * db.fps if src > db.range_starts[db.clip_of[src]] else 0.0
-        v_dst = (h[dst] - h[dst - 1]) * db.fps if dst > db.range_starts[db.clip_of[dst]] else 0.0
-        self.height_v += v_src - v_dst
+        """Inertialize from database frame `src` (what would have played) to `dst`, with
+        engine.blend.jump_offset: the jump i -> dst with i + 1 = src."""
+        db, n = self.db, self._blend_frames
+        if n <= 0:
+            return
+        i = src - 1
+        s_prev = self._since_jump + 1
+        self._offset = blend.jump_offset(db.rotations, self._track, self._offset, s_prev, n, i, dst)
         o = db.hips_offset
-        self.sway_x = self.sway_x + o[src] - o[dst]
-        w_src = (o[src] - o[src - 1]) * db.fps if src > db.range_starts[db.clip_of[src]] else np.zeros(2)
-        w_dst = (o[dst] - o[dst - 1]) * db.fps if dst > db.range_starts[db.clip_of[dst]] else np.zeros(2)
-        self.sway_v = self.sway_v + w_src - w_dst
+        shown = lambda f, s: o[f] + blend.quintic(self._sway0[0], self._sway0[1], s, n)  # noqa: E731
+        old_next, old_prev = shown(i + 1, s_prev), shown(i, s_prev - 1)
+        self._sway0 = np.stack((old_next - o[dst], (old_next - old_prev) - (o[dst + 1] - o[dst])))
+        self._since_jump = 0
 
     def _advance_root(self, nxt: int, jumped: bool) -> None:
         """Move the character by the root motion of the frame it now plays."""
@@ -390,15 +382,18 @@ class SteeringController:
             self.sim_position = self.position.copy()
 
     def _pose(self) -> tuple[np.ndarray, np.ndarray]:
-        db = self.db
+        db, n = self.db, self._blend_frames
         f = self.frame
-        rot = db.rotations[f].copy()
-        rot[0] = db.hips_relative[f]
-        rot = quat.mul(quat.exp(self.offset_x), rot)
+        rot = blend.local_pose(db.rotations, self._track, f)
+        height = float(db.hips_height[f])
+        sway = db.hips_offset[f]
+        if self._since_jump < n:
+            rot, height = blend.apply_offset(self._offset, self._since_jump, n, rot, height)
+            sway = sway + blend.quintic(self._sway0[0], self._sway0[1], self._since_jump, n)
         rot[0] = quat.mul(quat.from_yaw(self.heading), rot[0])
         rot = quat.normalize(rot)
-        xz = self.position + rotate_ground(db.hips_offset[f] + self.sway_x, self.heading)
-        root = np.array([xz[0], db.hips_height[f] + self.height_x, xz[1]]) / db.unit
+        xz = self.position + rotate_ground(sway, self.heading)
+        root = np.array([xz[0], float(height), xz[1]]) / db.unit
         return rot, root
 
 
