@@ -111,7 +111,7 @@ def test_synthesis_random_walk_is_seeded_and_choice_mode_takes_a_transition(arch
             await pilot.press("m")
             assert screen.choice_mode and screen.choices
             text = screen_text(app)
-            assert "choice mode" in text and "1  p" in text and "reach" in text
+            assert "choice mode" in text and "1 p " in text and " frames" in text
             assert all(c.root_path.shape[1] == 2 and len(c.root_path) > 2 for c in screen.choices)
             before = len(screen.live.frames)
             chosen = screen.choices[0]

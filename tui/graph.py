@@ -148,7 +148,7 @@ class Choice:
     reach: float  # that a random walk from now takes exactly this transition first
     clip: str
     frame: int
-    root_path: np.ndarray  # (N, 2) top-down x, z, starting where the avatar will be
+    root_path: np.ndarray  # (N, 2) top-down (right, forward) from the avatar at the walk's end
     frames_ahead: int
     token: Any  # the engine's Choice
 
@@ -180,18 +180,27 @@ class LiveWalk:
         motion = self.db.skeleton_motion(np.stack(self.rotations), np.stack(self.roots))
         return PlayItem(motion, f"choice mode, seed {self.seed}", segments_of_path(self.db, np.asarray(self.frames)))
 
+    def _local(self, xz: np.ndarray) -> np.ndarray:
+        """World ground points (N, 2: x, z) -> (right, forward) of the avatar at the walk's
+        end, so each preview reads like the avatar sees it: ahead is up, right is right."""
+        origin = np.asarray(self.roots[-1])[[0, 2]]
+        d = np.asarray(xz, float) - origin
+        yaw = float(self.walker.facing)  # forward = (sin yaw, cos yaw) in (x, z)
+        s, c = np.sin(yaw), np.cos(yaw)
+        forward = d[:, 0] * s + d[:, 1] * c
+        right = d[:, 1] * s - d[:, 0] * c
+        return np.stack([right, forward], axis=1)
+
     def root_path_so_far(self, seconds: float = 3.0) -> np.ndarray:
         n = int(seconds * self.db.settings.fps)
-        r = np.asarray(self.roots[-n:])
-        return r[:, [0, 2]]
+        return self._local(np.asarray(self.roots[-n:])[:, [0, 2]])
 
     def choices(self, k: int) -> list[Choice]:
         out = []
         for c in self.walker.choices(k):
             clip, f = _where(self.db, int(c.target))
-            path = np.asarray(c.root_path)[:, [0, 2]]
-            start = np.asarray(self.roots[-1])[[0, 2]]
-            out.append(Choice(float(c.probability), float(c.reach_probability), clip, f, np.concatenate([start[None], path]), int(c.frames_ahead), c))
+            path = np.concatenate([np.asarray(self.roots[-1])[None, [0, 2]], np.asarray(c.root_path)[:, [0, 2]]])
+            out.append(Choice(float(c.probability), float(c.reach_probability), clip, f, self._local(path), int(c.frames_ahead), c))
         return out
 
     def take(self, choice: Choice) -> None:

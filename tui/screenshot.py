@@ -62,3 +62,34 @@ def save_png(app, path: str | Path, cell: tuple[int, int] = (9, 18)) -> Path:
     path = Path(path)
     img.save(path)
     return path
+
+
+async def _readme_picture(archive, out, size=(140, 40)) -> None:
+    """The README's screenshot: the Synthesis screen in choice mode on `archive`."""
+    from .app import AvatarApp
+    from .clock import ManualClock
+
+    clock = ManualClock()
+    app = AvatarApp(archive, clock=clock, start_daemon=False, start_screen="synthesis")
+    async with app.run_test(size=size) as pilot:
+        for _ in range(600):
+            await pilot.pause(0.1)
+            if app.session.database is not None and getattr(app.screen, "item", None) is not None:
+                break
+        await pilot.press("m")
+        for _ in range(40):
+            clock.advance(0.05)
+            await pilot.pause(0.05)
+        await pilot.press("2")
+        for _ in range(30):
+            clock.advance(0.05)
+            await pilot.pause(0.05)
+        await pilot.pause(1.0)
+        save_png(app, out)
+
+
+if __name__ == "__main__":  # python -m tui.screenshot ARCHIVE OUT.png
+    import asyncio
+    import sys
+
+    asyncio.run(_readme_picture(sys.argv[1], sys.argv[2]))

@@ -52,9 +52,10 @@ class ChoiceRow(Horizontal):
         self.query_one(RootMiniMap).set_path(choice.root_path, past)
         t = Text()
         t.append(f"{self.index + 1}", style="bold reverse")
-        t.append(f"  p {choice.probability:4.0%}  reach {choice.reach:4.0%}\n")
+        t.append(f" p {choice.probability:.0%}", style="bold")
+        t.append(f"  in {choice.frames_ahead} frames\n")
         t.append(printable(choice.clip), style="cyan")
-        t.append(f"\nframe {choice.frame}, in {choice.frames_ahead} frames")
+        t.append(f":{choice.frame}")
         self.query_one(Static).update(t)
 
 
@@ -114,7 +115,7 @@ class SynthesisScreen(Screen):
             t.append("\n")
         if note:
             t.append(printable(note) + "\n")
-        t.append("n new walk · e seed · m choice mode · w save", style="dim")
+        t.append("n walk · e seed · m choices · w save", style="dim")
         self.query_one("#synth-state", Static).update(t)
 
     def show_choices(self) -> None:
@@ -189,6 +190,7 @@ class SynthesisScreen(Screen):
             return
         self.choice_mode = True
         self._play(self.live.item())
+        self.view.playback.loop = False  # the walk grows instead
         self._refresh_choices()
 
     def _refresh_choices(self) -> None:

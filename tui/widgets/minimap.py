@@ -15,8 +15,8 @@ START = np.array([255, 210, 100], dtype=np.uint8)
 
 
 def draw_root_path(path: np.ndarray, width: int, height: int, past: np.ndarray | None = None) -> np.ndarray:
-    """(N, 2) top-down points -> (height, width, 3) image; the path starts in the middle,
-    forward (+Z at the start) points up; `past` (M, 2) is drawn dimmer."""
+    """(N, 2) top-down points (right, forward) -> (height, width, 3) image; the path starts
+    in the middle, forward is up; `past` (M, 2) is drawn dimmer."""
     img = np.empty((height, width, 3), dtype=np.uint8)
     img[:] = BACK
     if path is None or len(path) == 0:
