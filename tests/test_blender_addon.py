@@ -22,7 +22,7 @@ import pytest
 
 import engine
 from conftest import ROOT, SAMPLE_ARCHIVE
-from test_blender_export import BLENDER, NO_BLENDER, SCRIPTS, compare_with_blender, run_blender
+from test_blender_export import BLENDER, NO_BLENDER, SCRIPTS, compare_with_blender, once_per_session, run_blender
 
 AVATAR = Path(sys.executable).parent / "avatar"
 SAMPLE_CLIPS = ["walk/walk_02_01.bvh", "run/run_09_01.bvh"]
@@ -108,36 +108,40 @@ def addon_report(tmp_path_factory):
     """Build a database from two sample clips, the zip; install it in Blender and run the operator."""
     if not (_has_command("db") and _has_command("synth")):
         pytest.skip("needs `avatar db` and `avatar synth` (the motion-graph issue)")
-    work = tmp_path_factory.mktemp("blender_addon")
-    db = work / "sample.avdb"
-    clips = [SAMPLE_ARCHIVE / c for c in SAMPLE_CLIPS]
-    avatar("db", "create", str(db), "--base", str(clips[0]))
-    avatar("db", "add", str(db), *map(str, clips[1:]))
-    zip_path = work / "avatar_addon.zip"
-    avatar("blender-addon", "-o", str(zip_path), "--avatar-command", "")  # the preference must do it
-    bad = work / "not_a_database.avdb"
-    bad.write_text("this is not a motion database\n")
-    runs = {
-        "synth": {"filepath": str(db), "frames": FRAMES, "seed": 7, "bvh_path": str(work / "synth_seed7.bvh")},
-        "later": {"filepath": str(db), "frames": 30, "seed": 2, "start": 3, "min_dwell": 10, "frame_start": 5},
-        "missing": {"filepath": str(work / "missing.avdb"), "frames": 10, "seed": 1},
-        "garbage": {"filepath": str(bad), "frames": 10, "seed": 1},
-        "no_command": {"filepath": str(db), "frames": 10, "seed": 1, "_avatar_command": str(work / "no-such-avatar")},
-    }
-    config = {"zip": str(zip_path), "avatar_command": str(AVATAR), "runs": list(runs.values())}
-    (work / "config.json").write_text(json.dumps(config))
-    env_user = work / "blender_user"  # addon_install writes here, not in ~/.config
-    out = work / "report.json"
-    run_blender(
-        SCRIPTS / "addon_synth.py",
-        str(work / "config.json"),
-        str(out),
-        env={"BLENDER_USER_SCRIPTS": str(env_user / "scripts"), "BLENDER_USER_CONFIG": str(env_user / "config")},
-    )
-    report = json.loads(out.read_text())
-    report["runs"] = dict(zip(runs, report["runs"]))
-    report["work"] = work
-    report["db"] = db
+
+    def build_install_run(work: Path) -> dict:
+        db = work / "sample.avdb"
+        clips = [SAMPLE_ARCHIVE / c for c in SAMPLE_CLIPS]
+        avatar("db", "create", str(db), "--base", str(clips[0]))
+        avatar("db", "add", str(db), *map(str, clips[1:]))
+        zip_path = work / "avatar_addon.zip"
+        avatar("blender-addon", "-o", str(zip_path), "--avatar-command", "")  # the preference must do it
+        bad = work / "not_a_database.avdb"
+        bad.write_text("this is not a motion database\n")
+        runs = {
+            "synth": {"filepath": str(db), "frames": FRAMES, "seed": 7, "bvh_path": str(work / "synth_seed7.bvh")},
+            "later": {"filepath": str(db), "frames": 30, "seed": 2, "start": 3, "min_dwell": 10, "frame_start": 5},
+            "missing": {"filepath": str(work / "missing.avdb"), "frames": 10, "seed": 1},
+            "garbage": {"filepath": str(bad), "frames": 10, "seed": 1},
+            "no_command": {"filepath": str(db), "frames": 10, "seed": 1, "_avatar_command": str(work / "no-such-avatar")},
+        }
+        config = {"zip": str(zip_path), "avatar_command": str(AVATAR), "runs": list(runs.values())}
+        (work / "config.json").write_text(json.dumps(config))
+        env_user = work / "blender_user"  # addon_install writes here, not in ~/.config
+        out = work / "report.json"
+        run_blender(
+            SCRIPTS / "addon_synth.py",
+            str(work / "config.json"),
+            str(out),
+            env={"BLENDER_USER_SCRIPTS": str(env_user / "scripts"), "BLENDER_USER_CONFIG": str(env_user / "config")},
+        )
+        report = json.loads(out.read_text())
+        report["runs"] = dict(zip(runs, report["runs"]))
+        report["work"] = str(work)
+        return report
+
+    report = once_per_session(tmp_path_factory, "blender_addon", build_install_run)
+    report["work"] = Path(report["work"])
     return report
 
 

@@ -7,6 +7,7 @@ Blender's default import axes: Blender (x, y, z) = (bvh x, -bvh z, bvh y).
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import shutil
@@ -144,28 +145,52 @@ def synthetic_motion(frames: int = 90) -> engine.Motion:
     )
 
 
+def once_per_session(tmp_path_factory, name: str, compute) -> dict:
+    """Under pytest-xdist a module fixture runs in every worker that gets one of its tests:
+    the first worker runs `compute(folder)` (JSON in, JSON out) under a lock, the others
+    read its result. So each Blender module starts Blender once per test session."""
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # shared by the session's workers
+    done = root / f"{name}.json"
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.exists():
+            folder = root / name
+            folder.mkdir(exist_ok=True)
+            result = compute(folder)
+            tmp = done.with_suffix(".part")
+            tmp.write_text(json.dumps(result))
+            tmp.replace(done)
+    return json.loads(done.read_text())
+
+
 @pytest.fixture(scope="module")
 def blender_dumps(tmp_path_factory):
     """Every motion written with engine.save_bvh, imported by one Blender run."""
-    out = tmp_path_factory.mktemp("blender_export")
     motions: dict[str, engine.Motion] = {}
     for key in ["synthetic", *CORPUS, *CONVERTED]:
         try:
             motions[key] = motion_for(key)
         except pytest.skip.Exception:
             continue
-    paths = {}
-    for i, (key, m) in enumerate(motions.items()):
-        p = out / f"{i:02d}_{Path(key.rpartition(':')[2]).stem.replace(' ', '_')}.bvh"
-        engine.save_bvh(m, p)
-        paths[key] = p
-    not_bvh = out / "not_a_bvh.bvh"
-    not_bvh.write_text("NOT A HIERARCHY\nMOTION\nFrames: 1\nFrame Time: 0.1\n1 2 3\n")
-    dump_path = out / "heads.json"
-    run_blender(SCRIPTS / "dump_bone_heads.py", str(dump_path), *map(str, paths.values()), str(not_bvh))
-    dumped = json.loads(dump_path.read_text())["files"]
-    result = {key: (motions[key], paths[key], dumped[str(paths[key])]) for key in motions}
-    result["not a bvh"] = (None, not_bvh, dumped[str(not_bvh)])
+
+    def export_and_import(out: Path) -> dict:
+        paths = {}
+        for i, (key, m) in enumerate(motions.items()):
+            p = out / f"{i:02d}_{Path(key.rpartition(':')[2]).stem.replace(' ', '_')}.bvh"
+            engine.save_bvh(m, p)
+            paths[key] = str(p)
+        not_bvh = out / "not_a_bvh.bvh"
+        not_bvh.write_text("NOT A HIERARCHY\nMOTION\nFrames: 1\nFrame Time: 0.1\n1 2 3\n")
+        paths["not a bvh"] = str(not_bvh)
+        dump_path = out / "heads.json"
+        run_blender(SCRIPTS / "dump_bone_heads.py", str(dump_path), *paths.values())
+        dumped = json.loads(dump_path.read_text())["files"]
+        return {key: {"path": p, "dump": dumped[p]} for key, p in paths.items()}
+
+    shared = once_per_session(tmp_path_factory, "blender_export", export_and_import)
+    result = {key: (motions.get(key), Path(v["path"]), v["dump"]) for key, v in shared.items() if key in motions or key == "not a bvh"}
     return result
 
 
