@@ -9,7 +9,6 @@ from __future__ import annotations
 import ast
 import importlib.util
 import json
-import os
 import shutil
 import stat
 import subprocess
@@ -17,7 +16,6 @@ import sys
 import zipfile
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import engine
@@ -166,7 +164,7 @@ def test_operator_imports_the_synthesized_motion_as_an_armature(addon_report):
     bvh = addon_report["work"] / "synth_seed7.bvh"  # the run's bvh_path: the add-on kept it there
     motion = engine.load_bvh(bvh)
     assert motion.num_frames == FRAMES
-    assert run["fps"] / run["fps_base"] == pytest.approx(1.0 / motion.frame_time, rel=1e-6)
+    assert run["fps"] / run["fps_base"] == pytest.approx(1.0 / motion.frame_time, rel=2e-7)
     # faithful export of a synthesized motion: Blender's bone heads are our FK
     dump = {"frames": len(arm["keyed_frames"]), "frame_start": run["frame_start"], "frame_end": run["frame_end"]}
     dump.update(names=arm["names"], heads=arm["heads"], fps=run["fps"], fps_base=run["fps_base"])
