@@ -20,9 +20,9 @@ Three steps, each exact where it can be:
    relative to the parent, which keeps twist sensible where the source rest
    pose leaves it undetermined. ``fix(f)`` is the shortest-arc rotation that
    makes the target bone point exactly along the source bone (joint position
-   to joint position) on every frame; it is the identity up to rounding when
-   the source bone is rigid, and absorbs source joints the target lacks
-   (twist bones, helpers). Joints the source lacks take the identity.
+   to joint position) on every frame; it would be the identity up to rounding
+   when the source bone is rigid (so it is computed only for the others), and
+   absorbs source joints the target lacks (twist bones, helpers). Joints the source lacks take the identity.
    Locals are ``inv(W_parent) * W``. The per-frame work is a few array operations on
    (frames x mapped joints); Python loops run over joints only, outside them.
 """
@@ -569,26 +569,39 @@ def convert(motion: Motion, skeleton: str | Skeleton = "human", fps: float | Non
     gpos = motion.positions()
     M = np.nonzero(tsrc >= 0)[0]
     S = tsrc[M]
-    v = np.zeros((len(M), 3))
-    tips = S.copy()
-    end_tips: list[tuple[int, int]] = []  # (slot, end site) aimed at an End Site
+    # A bone that is rigid in its source joint's frame (its tip a direct child with a fixed
+    # offset, or an End Site of the joint) points along the source bone through C alone; the
+    # others (through twist joints, helpers, moving translations) get the per-frame fix.
+    trans = motion.translations
+    bent: list[tuple[int, int, tuple[str, int]]] = []  # (slot, target joint, tip)
     for i, j in enumerate(M.tolist()):
-        if j in aims:
-            v[i], pt = aims[j]
-            if pt[0] == "joint":
-                tips[i] = pt[1]
-            else:
-                end_tips.append((i, pt[1]))
-    tip = gpos[:, tips]
-    if end_tips:
-        slots, ks = (np.array(x) for x in zip(*end_tips))
-        ep = motion.end_parents[ks]
-        tip[:, slots] = gpos[:, ep] + kinematics.rotate_fast(grot[:, ep], np.broadcast_to(motion.end_offsets[ks], (F, len(ks), 3)))
+        if j not in aims:
+            continue
+        pt = aims[j][1]
+        s_j = int(tsrc[j])
+        if pt[0] == "joint":
+            rigid = int(motion.parents[pt[1]]) == s_j and (trans is None or np.ptp(trans[:, pt[1]], axis=0).max() <= eps)
+        else:
+            rigid = int(motion.end_parents[pt[1]]) == s_j
+        if not rigid:
+            bent.append((i, j, pt))
     Q = tuple(np.ascontiguousarray(c) for c in np.moveaxis(grot[:, S], -1, 0))  # component-major: four (F, M) arrays
     w = _cmul(Q, tuple(C[M].T))
-    u = _crotate(w, tuple(v.T))
-    d = tuple(np.ascontiguousarray(c) for c in np.moveaxis(tip - gpos[:, S], -1, 0))
-    w = _cmul(_cbetween(u, d), w)
+    if bent:
+        b = np.array([i for i, _, _ in bent])
+        tip = np.empty((F, len(bent), 3))
+        for k, (i, j, pt) in enumerate(bent):
+            if pt[0] == "joint":
+                tip[:, k] = gpos[:, pt[1]]
+            else:
+                ep = int(motion.end_parents[pt[1]])
+                tip[:, k] = gpos[:, ep] + kinematics.rotate_fast(grot[:, ep], np.broadcast_to(motion.end_offsets[pt[1]], (F, 3)))
+        wb = tuple(c[:, b] for c in w)
+        u = _crotate(wb, tuple(np.array([aims[j][0] for _, j, _ in bent]).T))
+        d = tuple(np.moveaxis(tip - gpos[:, S[b]], -1, 0))
+        wb = _cmul(_cbetween(u, d), wb)
+        for c, cb in zip(w, wb):
+            c[:, b] = cb
     # each target joint's parent world rotation: its nearest mapped ancestor's
     slot = np.full(Jt, -1)
     slot[M] = np.arange(len(M))
