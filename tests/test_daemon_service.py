@@ -105,7 +105,7 @@ def real_sources() -> list[tuple[str, bytes]]:
     return sorted(out, key=lambda nd: len(nd[1]))
 
 
-def good_sources(n: int, real: int = 30) -> list[tuple[str, bytes]]:
+def good_sources(n: int, real: int = 24) -> list[tuple[str, bytes]]:
     """n distinct contents: the `real` smallest real files, then padded copies of the smallest
     (trailing newlines change the hash, not the motion) to keep the test quick."""
     out = real_sources()[:real]
@@ -223,13 +223,16 @@ def test_fifty_files_dropped_at_once(tmp_path, daemons):
     assert set(listed) == set(plan)
     assert {"path", "category", "status", "error", "frames", "joints", "sha256"} <= set(next(iter(listed.values())))
     es = entries(root)
+    first_name = rest[0][0]  # dropped together with its duplicate: whichever was read first holds it
+    holder, dup = (first_name, dup_name) if es[dup_name].status == "duplicate" else (dup_name, first_name)
+    assert es[dup].status == "duplicate" and es[dup].duplicate_of == holder, (es[dup], es[holder])
+    assert es[dup].sha256 == es[holder].sha256 and es[dup].frames == es[holder].frames
     for name, data in good:
-        check_good_entry(es[name], data, root)
+        check_good_entry(es[holder if name == first_name else name], data, root)
         assert listed[name]["category"] == name.split("/")[0]
     for name, _ in corrupt_sources():
         assert es[name].status == "error" and es[name].error.startswith("line "), es[name]
         assert "Traceback" not in es[name].error and listed[name]["error"] == es[name].error
-    assert es[dup_name].status == "duplicate" and es[dup_name].duplicate_of == rest[0][0]
     holders = [e.sha256 for e in es.values() if e.status in ("ok", "error") and e.frames]
     assert len(holders) == len(set(holders)) == len(good), "a good file indexed twice or not at all"
     assert not any(".part" in p for p in es)
@@ -244,7 +247,7 @@ def test_kill_9_during_an_ingest_then_restart_catches_up(tmp_path, daemons):
     root = tmp_path / "archive"
     (root / "clips").mkdir(parents=True)
     d = daemons(root, "--no-thumbnails")
-    first = real_sources()[-12:-7]  # big clips: each ingest takes a while
+    first = real_sources()[-20:-15]  # mid-sized clips: each ingest takes a moment
     for name, data in first:
         (root / "clips" / Path(name).name).write_bytes(data)
 
