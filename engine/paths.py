@@ -135,7 +135,10 @@ class Deviation:
 
 def path_deviation(path: Path, points, progress: float | None = None) -> Deviation:
     d = path_distances(path, points)
-    frac = float(progress / path.length) if progress is not None and path.length > 0 else float("nan")
+    if progress is None:
+        frac = float("nan")
+    else:
+        frac = float(min(progress / path.length, 1.0)) if path.length > 0 else 1.0
     return Deviation(float(d.mean()), float(d.max()), float(np.sqrt((d * d).mean())), frac)
 
 

@@ -264,3 +264,32 @@ def test_global_screen_keys_still_work_on_the_steering_screen():
             assert type(app.screen).__name__ == "SteeringScreen"
 
     asyncio.run(run())
+
+
+def test_paths_project_measure_and_reject_bad_input(tmp_path):
+    import json
+
+    from engine.paths import PathError, load_path, path_heading_at, path_point_at, path_project, path_project_near
+
+    square = path_from_points([[0, 0], [0, 4], [4, 4], [4, 0], [0, 0]])
+    assert square.length == pytest.approx(16.0) and square.closed
+    s, d = path_project(square, [1.0, 3.5])
+    assert s == pytest.approx(4.0 + 1.0) and d == pytest.approx(0.5)
+    np.testing.assert_allclose(path_point_at(square, 6.0), [2.0, 4.0])
+    assert np.degrees(path_heading_at(square, 6.0)) == pytest.approx(90.0)  # along +X: heading 90
+    # near the start of a loop, progress does not jump to its end
+    assert path_project_near(square, [0.05, 0.2], 0.3, 2.0)[0] < 1.0
+    dev = path_deviation(square, [[0, 2], [1, 2]], progress=8.0)
+    assert dev.mean == pytest.approx(0.5) and dev.max == pytest.approx(1.0) and dev.final_progress == pytest.approx(0.5)
+    assert path_deviation(path_from_points([[1, 1]]), [[1, 1]], progress=0.0).final_progress == 1.0
+    ok = tmp_path / "ok.json"
+    ok.write_text(json.dumps([[0, 0], [1, 2.5]]))
+    assert load_path(ok).length == pytest.approx(np.hypot(1, 2.5))
+    for bad in ({"points": []}, [[0, 0, 0]], [], [[0, "x"]], [[0, float("nan")]]):
+        f = tmp_path / "bad.json"
+        f.write_text(json.dumps(bad))
+        with pytest.raises(PathError):
+            load_path(f)
+    (tmp_path / "broken.json").write_text("[[0, 0],")
+    with pytest.raises(PathError, match="broken.json"):
+        load_path(tmp_path / "broken.json")
