@@ -12,10 +12,11 @@ from textual.message import Message
 class FrameReady(Message):
     """The render thread drew a frame for a viewport."""
 
-    def __init__(self, image: Any, serial: int) -> None:
+    def __init__(self, image: Any, serial: int, strips: list | None = None) -> None:
         super().__init__()
         self.image = image  # (H, W, 3) uint8
         self.serial = serial
+        self.strips = strips  # half-block Strips of the image, made on the render thread
 
 
 class ArchiveChanged(Message):

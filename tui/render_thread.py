@@ -11,6 +11,7 @@ import numpy as np
 
 from .camera import Camera
 from .messages import FrameReady
+from .widgets.halfblock import strips_from_image
 
 
 @dataclass(frozen=True)
@@ -97,11 +98,13 @@ class RenderThread:
                     size = (req.width, req.pixel_height)
                 image = renderer.render(req.positions, req.parents, req.centre, req.height, req.camera,
                                         floor=req.floor, metres_per_unit=req.metres_per_unit)
+                # half-block viewports get their Strips made here too, off the event loop
+                strips = strips_from_image(image) if getattr(target, "graphics", None) == "halfblock" else None
                 self.frames_drawn += 1
             except Exception as exc:  # keep the thread alive; show the error instead
                 self.error = f"{type(exc).__name__}: {exc}"
                 continue
-            target.post_message(FrameReady(image, req.serial))
+            target.post_message(FrameReady(image, req.serial, strips))
         close = getattr(renderer, "close", None)
         if close:
             close()

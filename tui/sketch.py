@@ -65,21 +65,23 @@ class SketchRenderer:
         grid = np.concatenate(lines)
         x, y, _ = self._project(grid, camera, centre, scale_len)
         self._plot(img, x, y, FLOOR)
-        # bones, far ones first
+        # bones, far ones first, all in one vectorised plot (later samples paint over earlier)
         px, py, pz = self._project(positions, camera, centre, scale_len)
-        bones = [(j, int(p)) for j, p in enumerate(parents) if p >= 0]
-        if bones:
-            depth = np.array([(pz[a] + pz[b]) / 2 for a, b in bones])
-            dmin, dmax = float(depth.min()), float(depth.max())
-            for (a, b), d in sorted(zip(bones, depth), key=lambda t: -t[1]):
-                n = int(max(abs(px[a] - px[b]), abs(py[a] - py[b])) * 2) + 2
-                t = np.linspace(0.0, 1.0, n)
-                lx = px[b] + (px[a] - px[b]) * t
-                ly = py[b] + (py[a] - py[b]) * t
-                f = 0.0 if dmax == dmin else (d - dmin) / (dmax - dmin)
-                colour = (BONE_NEAR * (1 - f) + BONE_FAR * f).astype(np.uint8)
-                self._plot(img, lx, ly, colour)
-                self._plot(img, lx + 0.6, ly, colour)
+        child = np.flatnonzero(np.asarray(parents) >= 0)
+        if len(child):
+            par = np.asarray(parents)[child]
+            depth = (pz[child] + pz[par]) / 2
+            order = np.argsort(-depth)
+            child, par, depth = child[order], par[order], depth[order]
+            n = (np.maximum(np.abs(px[child] - px[par]), np.abs(py[child] - py[par])) * 2).astype(int) + 2
+            bone = np.repeat(np.arange(len(child)), n)
+            t = np.concatenate([np.linspace(0.0, 1.0, k) for k in n])
+            lx = px[par][bone] + (px[child] - px[par])[bone] * t
+            ly = py[par][bone] + (py[child] - py[par])[bone] * t
+            span = float(depth.max() - depth.min())
+            f = np.zeros(len(child)) if span == 0 else (depth - depth.min()) / span
+            colours = (BONE_NEAR[None] * (1 - f[:, None]) + BONE_FAR[None] * f[:, None]).astype(np.uint8)[bone]
+            self._plot(img, np.concatenate([lx, lx + 0.6]), np.concatenate([ly, ly]), np.concatenate([colours, colours]))
             self._plot(img, px, py, np.array([255, 240, 210], dtype=np.uint8))
         return img
 
@@ -87,4 +89,4 @@ class SketchRenderer:
         xi = np.round(x).astype(np.int64)
         yi = np.round(y).astype(np.int64)
         ok = (xi >= 0) & (xi < self.width) & (yi >= 0) & (yi < self.height)
-        img[yi[ok], xi[ok]] = colour
+        img[yi[ok], xi[ok]] = colour if colour.ndim == 1 else colour[ok]

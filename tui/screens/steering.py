@@ -224,6 +224,7 @@ class SteeringScreen(Screen):
         self.answer_seconds: float | None = None
         self.camera = Camera()
         self._building = False
+        self._failed = None
 
     def compose(self) -> ComposeResult:
         yield Header()
@@ -248,7 +249,7 @@ class SteeringScreen(Screen):
 
     def ensure_controller(self) -> None:
         db = self.database
-        if db is None or self._building or (self.controller is not None and db is self.source):
+        if db is None or self._building or db is self._failed or (self.controller is not None and db is self.source):
             return
         self._building = True
         self.note = "preparing the database for steering…"
@@ -268,6 +269,7 @@ class SteeringScreen(Screen):
     def _prepared(self, db, matching, error: str) -> None:
         self._building = False
         if matching is None:
+            self._failed = db  # not again until the session opens another database
             self.note = f"cannot steer with this database: {error}"
             self.show_state()
             return
@@ -292,7 +294,8 @@ class SteeringScreen(Screen):
 
     # ---- time ---------------------------------------------------------------------------
     def tick(self) -> None:
-        if self.controller is None or (self.database is not None and self.database is not self.source):
+        db = self.database
+        if self.controller is None or (db is not None and db is not self.source and db is not self._failed):
             self.ensure_controller()  # no controller yet, or the session opened another database
             if self.controller is None:
                 return

@@ -77,9 +77,9 @@ class Viewport(Widget):
 
     def on_frame_ready(self, message: FrameReady) -> None:
         message.stop()
-        self.show(message.image)
+        self.show(message.image, message.strips)
 
-    def show(self, image: np.ndarray) -> None:
+    def show(self, image: np.ndarray, strips=None) -> None:
         self.image = image
         self.frames_shown += 1
         if self._picture is not None:
@@ -87,7 +87,7 @@ class Viewport(Widget):
 
             self._picture.image = Image.fromarray(image)
             return
-        self._strips = None
+        self._strips = strips
         self.refresh()
 
     def get_content_height(self, container: Size, viewport: Size, width: int) -> int:
