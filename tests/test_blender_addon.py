@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 
 import engine
+from avatar.commands.blender_addon import build_addon_zip
 from conftest import ROOT, SAMPLE_ARCHIVE
 from test_blender_export import BLENDER, NO_BLENDER, SCRIPTS, compare_with_blender, once_per_session, run_blender
 
@@ -65,7 +66,7 @@ def test_blender_addon_command_builds_an_installable_zip(tmp_path):
     assert bl_info["blender"] <= (3, 4, 0) and bl_info["category"] == "Import-Export"
     # the same source makes the same zip
     again = tmp_path / "again.zip"
-    avatar("blender-addon", "-o", str(again))
+    build_addon_zip(again, avatar_command=str(AVATAR))
     assert again.read_bytes() == out.read_bytes()
 
 
@@ -97,8 +98,9 @@ def test_avatar_command_lookup(tmp_path, monkeypatch):
 
 
 def _has_command(name: str) -> bool:
-    proc = avatar(name, "--help", check=False)
-    return proc.returncode == 0
+    from avatar.cli import build_parser
+
+    return name in build_parser()._subparsers._group_actions[0].choices
 
 
 @pytest.fixture(scope="module")
@@ -110,10 +112,9 @@ def addon_report(tmp_path_factory):
     def build_install_run(work: Path) -> dict:
         db = work / "sample.avdb"
         clips = [SAMPLE_ARCHIVE / c for c in SAMPLE_CLIPS]
-        avatar("db", "create", str(db), "--base", str(clips[0]))
-        avatar("db", "add", str(db), *map(str, clips[1:]))
+        avatar("db", "create", str(db), "--base", *map(str, clips))
         zip_path = work / "avatar_addon.zip"
-        avatar("blender-addon", "-o", str(zip_path), "--avatar-command", "")  # the preference must do it
+        build_addon_zip(zip_path, avatar_command="")  # what `avatar blender-addon` runs; the preference must find avatar
         bad = work / "not_a_database.avdb"
         bad.write_text("this is not a motion database\n")
         runs = {
