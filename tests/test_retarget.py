@@ -116,3 +116,19 @@ def test_converted_bvh_reads_back_to_the_same_positions(tmp_path):
     assert back.names == out.names
     err = np.abs(back.positions() - out.positions()).max()
     assert err <= 1e-6 * out.size, err
+
+
+@pytest.mark.parametrize("rel", ["cmu_cgspeed_assimp/01_01.bvh", "bandai_namco/dataset-1_walk_happy_001.bvh"])
+def test_converting_the_maximal_skeleton_changes_nothing(rel):
+    once, _ = convert(_load(corpus_file(rel)).slice(0, 200))
+    twice, rep = convert(once)
+    assert len(rep.mapping) == once.num_joints and rep.unmapped == ()
+    assert (rep.up_axis, rep.unit, rep.reference, rep.root_scale) == ("+Y", "m", "rest", pytest.approx(1.0))
+    assert np.abs(twice.root - once.root).max() < 1e-12
+    assert float(engine.quat.angle_between(twice.rotations, once.rotations).max()) < 1e-9
+
+
+def test_a_motion_without_frames_converts():
+    src = _load(corpus_file("bvhpython_tests/test_freebvh.bvh")).slice(0, 0)
+    out, rep = convert(src)
+    assert out.num_frames == 0 and rep.reference == "rest"
