@@ -60,7 +60,7 @@ UNSIDED_PELVIS = {"hip", "pelvis", "hips"}
 _SPINE = re.compile(r"^(spine\d*|chest\d*|abdomen\d*|torso|lowerback|upperback|thorax|upperchest|waist|back|belly)$")
 _NECK = re.compile(r"^(neck\d*|lowerneck|upperneck)$")
 _TAIL = re.compile(r"^tail\d*$")
-_FINGER = re.compile(r"^(?:hand)?(thumb|index|middle|ring|pinky|little)(\d)$")
+_FINGER = re.compile(r"^(?:hand)?(thumb|index|middle|ring|pinky|little)0?(\d)$")
 _SKIP = re.compile(
     r"(twist|roll|helper|adjust|nub$|^(upperarm|lowerarm|upperleg|lowerleg)0[2-9]$|^shoulder0\d$|"
     r"^metacarpal\d|^metatarsal\d|^toe\d\d+$|^breast|^jaw|^tongue|^eyelid|^ear|^nose|^mouth)"

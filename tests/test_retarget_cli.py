@@ -38,3 +38,8 @@ def test_convert_refuses_a_quadruped_with_a_clear_message(tmp_path):
     assert r.returncode == 1
     assert "posture" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "e.bvh").exists()
+
+
+def test_convert_reports_an_unwritable_output(tmp_path):
+    r = _avatar("convert", corpus_file("bvhpython_tests/test_mocapbank.bvh"), tmp_path / "no" / "such" / "dir.bvh")
+    assert r.returncode == 1 and "cannot write" in r.stderr and "Traceback" not in r.stderr

@@ -114,3 +114,12 @@ def test_every_mapping_is_one_to_one():
     for rel in ("cmu_cgspeed_assimp/01_01.bvh", "makehuman/tpose.bvh", "bvhpython_tests/test_freebvh.bvh"):
         m = _mapping(rel)
         assert len(set(m.values())) == len(m)
+
+
+def test_unreal_names_map_too():
+    # UE4/UE5 mannequin: pelvis, spine_01.., thigh_l, calf_l, ball_l, clavicle_l, upperarm_l, lowerarm_l, index_01_l
+    roles = {n: role_of(normalise(n)) for n in ("pelvis", "spine_03", "thigh_l", "calf_r", "ball_l", "clavicle_l",
+                                                 "upperarm_l", "lowerarm_r", "index_01_l", "upperarm_twist_01_l", "neck_01")}
+    assert roles == {"pelvis": "@pelvis", "spine_03": "@spine", "thigh_l": "UpLeg", "calf_r": "Leg", "ball_l": "ToeBase",
+                     "clavicle_l": "Shoulder", "upperarm_l": "Arm", "lowerarm_r": "ForeArm", "index_01_l": "HandIndex1",
+                     "upperarm_twist_01_l": "@skip", "neck_01": "@neck"}

@@ -76,11 +76,15 @@ def run(args) -> int:
     except ValueError as exc:  # a bad --fps
         print(f"avatar convert: {exc}", file=sys.stderr)
         return 2
-    engine.save_bvh(out, args.output)
     written = [printable(str(args.output))]
-    if args.npz:
-        save_npz(out, npz_path(args.output))
-        written.append(printable(str(npz_path(args.output))))
+    try:
+        engine.save_bvh(out, args.output)
+        if args.npz:
+            save_npz(out, npz_path(args.output))
+            written.append(printable(str(npz_path(args.output))))
+    except OSError as exc:
+        print(f"avatar convert: cannot write {printable(str(exc.filename or args.output))}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
     print(
         f"{printable(args.input)} -> {', '.join(written)}: {len(report.mapping)} of {src.num_joints} joints mapped "
         f"({report.convention}), {out.num_frames} frames at {out.fps:.4g} fps"
