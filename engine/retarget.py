@@ -492,6 +492,9 @@ def convert(motion: Motion, skeleton: str | Skeleton = "human", fps: float | Non
     if up_axis != "+Y":
         notes.append(f"source is {up_axis}-up; turned to +Y up")
     qA = quat.from_matrix(A)
+    toes = [(ix[S + "Foot"], ix[S + "ToeBase"]) for S in SIDES if S + "ToeBase" in ix]
+    if ref_frame is None and toes and all((A @ (ref_pos[t] - ref_pos[f]))[2] < 0 for f, t in toes) and sk.kind == "biped":
+        notes.append("the toes point backwards after the axis change: the file's left/right labels may be swapped")
 
     # ---- units, root scale ------------------------------------------------------------------
     def leg_len(pos, names):

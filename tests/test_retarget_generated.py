@@ -401,3 +401,14 @@ def test_root_trajectory_is_scaled_by_leg_length():
     b = engine.to_maximal(_scaled(m, 2.54))
     assert np.allclose(a.root, b.root, atol=1e-9)
     assert np.allclose(a.rotations, b.rotations, atol=1e-9) or np.allclose(np.abs(np.sum(a.rotations * b.rotations, -1)), 1, atol=1e-9)
+
+
+def test_swapped_side_labels_are_noticed_and_still_exact():
+    rng = np.random.default_rng(11)
+    m, _ = _motion_of(CONVENTIONS["mixamo"], rng)
+    swap = {n: n.replace("Left", "\0").replace("Right", "Left").replace("\0", "Right") for n in m.names}
+    mirrored = m.replace(names=[swap[n] for n in m.names])
+    out, rep = convert(mirrored)
+    assert any("left/right labels may be swapped" in w for w in rep.warnings)
+    assert not any("swapped" in w for w in convert(m)[1].warnings)
+    assert max(float(v.max()) for v in bone_angles(mirrored, out, rep).values()) <= 0.1
