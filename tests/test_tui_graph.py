@@ -74,7 +74,7 @@ def test_databases_screen_loads_the_default_builds_with_progress_and_cancels(arc
             # a build cancelled at once ends as "cancelled" and keeps the database it had
             current = app.session.database
             app.session.rebuild(app.session.settings)
-            await pilot.press("escape")
+            app.screen.action_cancel()  # what Esc does; called in the same tick, before the job can end
             assert await until(pilot, lambda: not app.session.busy)
             await pilot.pause(0.1)
             seen = app.session.history
@@ -131,9 +131,24 @@ def test_synthesis_random_walk_is_seeded_and_choice_mode_takes_a_transition(arch
             app.screen.query_one("#answer").value = str(out)
             await pilot.press("enter")
             assert await until(pilot, lambda: out.is_file())
-            assert engine.load_bvh(out).num_frames == screen.item.motion.num_frames
+            assert engine.load_bvh(out).num_frames == len(screen.live.frames)
 
     asyncio.run(run())
+
+
+def test_a_long_live_walk_plays_a_window_and_saves_it_whole(archive_with_default_db):
+    db = graph.load(archive_with_default_db / ".avatar" / "default.avdb")
+    live = graph.LiveWalk(db, seed=3)
+    live.WINDOW_SECONDS = 1.0
+    for _ in range(3):
+        live.take_default()
+    total = len(live.frames)
+    dropped = live.trim()
+    assert dropped == total - 30 and live.trim() == 0
+    assert live.item().motion.num_frames == 30
+    whole = live.item(whole=True)
+    assert whole.motion.num_frames == total
+    assert np.allclose(whole.motion.rotations[-30:], live.item().motion.rotations)
 
 
 def test_player_shows_each_transition_as_it_happens(archive_with_default_db):

@@ -158,10 +158,13 @@ class LiveWalk:
     lists the transitions ahead of its end, `take(choice)` walks on through that one,
     `take_default()` walks on by chance for about a second."""
 
+    WINDOW_SECONDS = 60.0  # what the player holds; the whole walk is kept for saving
+
     def __init__(self, db, seed: int) -> None:
         _, synthesis = _modules()
         self.db = db
         self.seed = seed
+        self.start = 0  # first frame of the played window
         self.walker = synthesis.Walker(db, seed=seed)
         pose = self.walker.pose()
         self.frames = [pose.frame]
@@ -176,9 +179,19 @@ class LiveWalk:
             self.rotations.append(pose.rotations)
             self.roots.append(pose.root)
 
-    def item(self) -> PlayItem:
-        motion = self.db.skeleton_motion(np.stack(self.rotations), np.stack(self.roots))
-        return PlayItem(motion, f"choice mode, seed {self.seed}", segments_of_path(self.db, np.asarray(self.frames)))
+    def item(self, whole: bool = False) -> PlayItem:
+        """The played window (the last WINDOW_SECONDS), or the whole walk (for saving)."""
+        a = 0 if whole else self.start
+        motion = self.db.skeleton_motion(np.stack(self.rotations[a:]), np.stack(self.roots[a:]))
+        return PlayItem(motion, f"choice mode, seed {self.seed}", segments_of_path(self.db, np.asarray(self.frames[a:])))
+
+    def trim(self) -> int:
+        """Slide the window so playback stays cheap on a long walk; returns frames dropped."""
+        excess = len(self.frames) - self.start - int(self.WINDOW_SECONDS * self.db.settings.fps)
+        if excess <= 0:
+            return 0
+        self.start += excess
+        return excess
 
     def _local(self, xz: np.ndarray) -> np.ndarray:
         """World ground points (N, 2: x, z) -> (right, forward) of the avatar at the walk's

@@ -204,8 +204,14 @@ class SynthesisScreen(Screen):
         self.live.take(c)
         self.transitions.append(f"took {index + 1}: {printable(c.clip)}:{c.frame} ({c.probability:.0%})")
         self._log()
-        self._play(self.live.item(), keep=True)
+        self._play_live()
         self._refresh_choices()
+
+    def _play_live(self) -> None:
+        dropped = self.live.trim()
+        if dropped and self.view.playback is not None:
+            self.view.playback.frame = max(0.0, self.view.playback.frame - dropped)
+        self._play(self.live.item(), keep=True)
 
     def on_frame_shown(self, message: FrameShown) -> None:
         message.stop()
@@ -217,7 +223,7 @@ class SynthesisScreen(Screen):
             if c is not None:
                 self.transitions.append(f"auto: {printable(c.clip)}:{c.frame} ({c.probability:.0%})")
                 self._log()
-            self._play(self.live.item(), keep=True)
+            self._play_live()
             self._refresh_choices()
 
     # ---- saving -----------------------------------------------------------------------
@@ -225,7 +231,7 @@ class SynthesisScreen(Screen):
         if self.item is None:
             self.show_state("nothing generated yet")
             return
-        item = self.item
+        item = self.live.item(whole=True) if self.choice_mode and self.live is not None else self.item
 
         def done(path: str | None) -> None:
             if path:
