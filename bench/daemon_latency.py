@@ -28,7 +28,7 @@ import engine  # noqa: E402
 from engine import archive  # noqa: E402
 
 BIG = ROOT / "archive" / "jump" / "jumps_forward_turn_around_01_01.bvh"
-TRIALS = 15
+TRIALS = 10
 MANY = 100
 
 
@@ -119,10 +119,10 @@ def main() -> int:
         thumbs_dir = root / ".avatar" / "thumbs"
         want = MANY + TRIALS + 1  # every drop is distinct content
         try:
-            t2 = wait_until(lambda: len(list(thumbs_dir.glob("*.png"))) >= want, 120, 0.1)
+            t2 = wait_until(lambda: len(list(thumbs_dir.glob("*.png"))) >= want, 60, 0.1)
             thumbs = f"all {want} thumbnails rendered {t2 - t0:.1f} s after the drop (renderer at nice 10)"
         except TimeoutError:
-            thumbs = f"{len(list(thumbs_dir.glob('*.png')))} of {want} thumbnails after 120 s (renderer missing or slow)"
+            thumbs = f"{len(list(thumbs_dir.glob('*.png')))} of {want} thumbnails after 60 s (renderer missing or slow)"
     finally:
         proc.terminate()
         proc.wait(30)
