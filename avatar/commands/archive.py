@@ -20,6 +20,11 @@ def run_ls(args) -> int:
     from avatar.text import printable
     from engine import archive
 
+    import os
+
+    if not os.path.isdir(args.archive):
+        print(f"avatar archive: {args.archive}: not a folder", file=sys.stderr)
+        return 2
     try:
         conn = archive.open_index(args.archive, readonly=True)
     except archive.ArchiveError as exc:
