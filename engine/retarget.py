@@ -30,7 +30,6 @@ Three steps, each exact where it can be:
 from __future__ import annotations
 
 import math
-from collections import defaultdict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,11 +39,7 @@ from .conventions import CENTIMETRE, CMU_UNIT, INCH
 from .motion import Motion, rest_positions
 from .resample import lerp_frames, resample_times, slerp_frames
 from .skeleton import Skeleton, load_skeleton
-from .synonyms import SIDES, detect_convention, normalise, role_of
-
-
-class ConversionError(ValueError):
-    """A motion that cannot be converted to the requested skeleton (no recognisable humanoid...)."""
+from .synonyms import SIDES, ConversionError, map_joints
 
 
 @dataclass(frozen=True)
@@ -84,208 +79,8 @@ class MappingReport:
 
 
 UNITS = (("m", 1.0), ("cm", CENTIMETRE), ("mm", 0.001), ("in", INCH), ("cmu", CMU_UNIT), ("dm", 0.1), ("ft", 0.3048))
-LIMB_CORE = ("UpLeg", "Leg", "Foot", "Arm", "ForeArm", "Hand")
-_UNSIDED_ROLES = {"Head", "HeadEnd"}
 POSTURE_TOLERANCE_DEG = 40.0
 REST_TOLERANCE_DEG = 30.0
-
-
-# =========================================================================== names
-
-
-@dataclass(frozen=True)
-class JointMap:
-    """Internal: target joint index -> source joint index (-1 none)."""
-
-    source: np.ndarray
-    convention: str
-    notes: tuple[str, ...]
-
-
-def _ancestor(parents, a: int, b: int) -> bool:
-    """a is a strict ancestor of b."""
-    p = int(parents[b])
-    while p >= 0:
-        if p == a:
-            return True
-        p = int(parents[p])
-    return False
-
-
-def _lca(parents, joints: list[int]) -> int:
-    def chain(j):
-        out = [j]
-        while parents[out[-1]] >= 0:
-            out.append(int(parents[out[-1]]))
-        return out
-
-    common = set(chain(joints[0]))
-    for j in joints[1:]:
-        common &= set(chain(j))
-    return max(common, key=lambda k: len(chain(k)))
-
-
-def _fit_chain(src: list[int], tgt: tuple[str, ...]) -> list[tuple[str, int]]:
-    """Match a source chain onto a target chain by order, bottom first."""
-    n, m = len(src), len(tgt)
-    if n == 0 or m == 0:
-        return []
-    if n <= m:
-        return list(zip(tgt[:n], src))
-    idx = np.round(np.linspace(0, n - 1, m)).astype(int)
-    return [(tgt[k], src[i]) for k, i in enumerate(idx)]
-
-
-def map_joints(names, parents, skeleton: Skeleton) -> JointMap:
-    """Map source joints onto the skeleton's canonical joints (names, then structure)."""
-    names = list(names)
-    parents = np.asarray(parents)
-    J = len(names)
-    depth = np.zeros(J, dtype=int)
-    for j in range(J):
-        depth[j] = 0 if parents[j] < 0 else depth[parents[j]] + 1
-    convention = detect_convention(names)
-    norms = [normalise(n) for n in names]
-    roles = [role_of(n, convention) for n in norms]
-    sides = [n.side for n in norms]
-    for j, r in enumerate(roles):
-        if r and not r.startswith("@") and r not in _UNSIDED_ROLES and not sides[j]:
-            roles[j] = ""  # a sided role without a side says nothing
-    kids: list[list[int]] = [[] for _ in range(J)]
-    for j in range(J):
-        if parents[j] >= 0:
-            kids[parents[j]].append(j)
-
-    def real_parent(j):
-        p = int(parents[j])
-        while p >= 0 and roles[p] in ("", "@skip"):
-            p = int(parents[p])
-        return p
-
-    def below(j, wanted) -> bool:
-        stack = list(kids[j])
-        while stack:
-            k = stack.pop()
-            if roles[k] in wanted and sides[k] == sides[j]:
-                return True
-            stack.extend(kids[k])
-        return False
-
-    for j in range(J):  # parents first, so a parent's role is settled before its child's
-        r = roles[j]
-        if not r.startswith("?"):
-            continue
-        p = real_parent(j)
-        prole = roles[p] if p >= 0 and sides[p] == sides[j] else ""
-        if r == "?shoulder":
-            roles[j] = "Arm" if prole == "Shoulder" else ("Shoulder" if below(j, {"Arm"}) else "Arm")
-        elif r == "?hip":
-            roles[j] = "HipJoint" if below(j, {"UpLeg"}) else "UpLeg"
-        elif r == "?foot":
-            roles[j] = "ToeBase" if prole == "Foot" else "Foot"
-        elif r == "?hand":
-            roles[j] = "HandMiddle1" if prole == "Hand" else "Hand"
-    for j in range(J):
-        if roles[j] == "ToeBase":
-            p = real_parent(j)
-            if p >= 0 and roles[p] == "ToeBase" and sides[p] == sides[j]:
-                roles[j] = "ToeEnd"
-
-    cand: dict[str, list[int]] = defaultdict(list)
-    for j in sorted(range(J), key=lambda k: depth[k]):
-        r = roles[j]
-        if not r or r.startswith("@"):
-            continue
-        cand[r if r in _UNSIDED_ROLES else sides[j] + r].append(j)
-
-    def pick(name, under=None, above=None):
-        for j in cand.get(name, []):
-            if under is not None and not _ancestor(parents, under, j):
-                continue
-            if above is not None and not _ancestor(parents, j, above):
-                continue
-            return j
-        return None
-
-    found: dict[str, int] = {}
-
-    def put(name, j):
-        if j is not None and skeleton.has(name) and j not in found.values():
-            found[name] = j
-
-    for S in SIDES:
-        up = pick(S + "UpLeg")
-        leg = pick(S + "Leg", under=up) if up is not None else None
-        foot = pick(S + "Foot", under=leg) if leg is not None else None
-        toe = pick(S + "ToeBase", under=foot) if foot is not None else None
-        toe_end = pick(S + "ToeEnd", under=toe if toe is not None else foot) if foot is not None else None
-        hip = pick(S + "HipJoint", above=up) if up is not None else None
-        arm = pick(S + "Arm")
-        fore = pick(S + "ForeArm", under=arm) if arm is not None else None
-        hand = pick(S + "Hand", under=fore) if fore is not None else None
-        collar = pick(S + "Shoulder", above=arm) if arm is not None else None
-        for n, j in (("HipJoint", hip), ("UpLeg", up), ("Leg", leg), ("Foot", foot), ("ToeBase", toe), ("ToeEnd", toe_end),
-                     ("Shoulder", collar), ("Arm", arm), ("ForeArm", fore), ("Hand", hand)):
-            put(S + n, j)
-        if hand is not None:
-            for name in list(cand):
-                if name.startswith(S + "Hand") and name != S + "Hand":
-                    put(name, pick(name, under=hand))
-
-    missing = [S + n for S in SIDES for n in LIMB_CORE if S + n not in found and skeleton.has(S + n)]
-    if missing:
-        raise ConversionError(
-            f"no recognisable {skeleton.kind} for skeleton {skeleton.name!r} "
-            f"(naming looks like {convention!r}); cannot find {', '.join(missing)}"
-        )
-    tops = [found.get(S + "Shoulder", found[S + "Arm"]) for S in SIDES]
-    branch = _lca(parents, tops)
-    hips = _lca(parents, [found["LeftUpLeg"], found["RightUpLeg"], branch])
-    while parents[hips] >= 0 and roles[hips] != "@pelvis" and roles[parents[hips]] == "@pelvis":
-        hips = int(parents[hips])
-    limbs = {found[S + n] for S in SIDES for n in ("Arm", "UpLeg")} | {found.get(S + "Shoulder", -1) for S in SIDES}
-    in_limb = np.zeros(J, dtype=bool)
-    for j in range(J):
-        in_limb[j] = j in limbs or (parents[j] >= 0 and in_limb[parents[j]])
-
-    def body(j):
-        return _ancestor(parents, hips, j) and not in_limb[j]
-
-    head = next((j for j in cand.get("Head", []) if body(j)), None)
-    if head is None:
-        necks = [j for j in range(J) if roles[j] == "@neck" and body(j)]
-        top = max(necks, key=lambda k: depth[k]) if necks else branch
-    else:
-        top = head
-    path = []
-    k = top
-    while k != hips and k >= 0:
-        path.append(k)
-        k = int(parents[k])
-    if k != hips:  # the head is not above the pelvis: give up on the spine
-        path = []
-    path.reverse()
-    path = [j for j in path if j != head and roles[j] in ("", "@spine", "@neck")]
-    first_neck = next((i for i, j in enumerate(path) if roles[j] == "@neck"), len(path))
-    if hips not in found.values():
-        found[skeleton.names[0]] = hips
-    for chain, src in (("spine", path[:first_neck]), ("neck", path[first_neck:])):
-        for name, j in _fit_chain(src, skeleton.chains.get(chain, ())):
-            put(name, j)
-    tails = [j for j in sorted(range(J), key=lambda k: depth[k]) if roles[j] == "@tail"]
-    tail_chain = [j for i, j in enumerate(tails) if i == 0 or _ancestor(parents, tails[i - 1], j)]
-    for name, j in _fit_chain(tail_chain, skeleton.chains.get("tail", ())):
-        put(name, j)
-    if head is not None:
-        put("Head", head)
-        put("HeadEnd", pick("HeadEnd", under=head))
-        for S in SIDES:
-            put(S + "Eye", pick(S + "Eye", under=head))
-
-    source = np.full(skeleton.num_joints, -1, dtype=np.int64)
-    for name, j in found.items():
-        source[skeleton.index(name)] = j
-    return JointMap(source=source, convention=convention, notes=())
 
 
 # =========================================================================== geometry
@@ -422,27 +217,20 @@ def _continuation(motion: Motion, s: int, mapped: set[int], rest: np.ndarray, re
     return None
 
 
-def convert(motion: Motion, skeleton: str | Skeleton = "human", fps: float | None = None) -> tuple[Motion, MappingReport]:
-    """The motion on `skeleton` (canonical names, +Y up, +Z forward, metres) and how it was mapped."""
-    sk = skeleton if isinstance(skeleton, Skeleton) else load_skeleton(skeleton)
-    jm = map_joints(motion.names, motion.parents, sk)
-    tsrc = jm.source
-    ix = {n: int(tsrc[i]) for i, n in enumerate(sk.names) if tsrc[i] >= 0}
-    tix = {n: i for i, n in enumerate(sk.names)}
-    notes: list[str] = []
-    F, Js, Jt = motion.num_frames, motion.num_joints, sk.num_joints
+@dataclass(frozen=True)
+class _Reference:
+    """The pose the rest-pose correction is taken from: the rest pose or a frame."""
 
-    rest = rest_positions(motion.offsets, motion.parents)
-    rest_end = rest[motion.end_parents] + motion.end_offsets if len(motion.end_parents) else np.zeros((0, 3))
-    size = max(float(motion.size), 1e-9)
-    eps = 1e-6 * size
-    trest = sk.rest_positions()
+    pos: np.ndarray  # (Js, 3) source joint positions
+    end: np.ndarray  # (K, 3) End Site positions
+    rot: np.ndarray | None  # (Js, 4) world rotations, None for the rest pose (identity)
+    frame: int | None
+    error: float  # posture error, degrees
 
-    # ---- posture, reference pose, axes --------------------------------------------------
-    top = next((n for n in ("Head", "Neck1", "Neck", "Spine3", "Spine2", "Spine1", "Spine") if n in ix and n in tix), None)
-    if top is None:
-        top = "Hips"
-    t_sp, t_leg, t_ac = _posture(trest, tix, top)
+
+def _choose_reference(motion: Motion, sk: Skeleton, ix: dict, tix: dict, rest, rest_end, top: str) -> _Reference:
+    """The rest pose if its posture is the target's, else the most target-like frame."""
+    t_sp, t_leg, _ = _posture(sk.rest_positions(), tix, top)
     t_angle = float(_angle_deg(t_sp, t_leg)) if top != "Hips" else 180.0
 
     def posture_error(pos):
@@ -453,50 +241,44 @@ def convert(motion: Motion, skeleton: str | Skeleton = "human", fps: float | Non
         flat = np.linalg.norm(ac, axis=-1) < 0.05 * np.linalg.norm(leg, axis=-1)
         return np.where(flat, 180.0, err)
 
-    rest_err = float(posture_error(rest))
-    ref_frame = None
-    if rest_err > REST_TOLERANCE_DEG and F > 0:
-        gpos_all = motion.positions()
+    ref = _Reference(rest, rest_end, None, None, float(posture_error(rest)))
+    F = motion.num_frames
+    if ref.error > REST_TOLERANCE_DEG and F > 0:
         frames = np.unique(np.linspace(0, F - 1, min(F, 64)).round().astype(int))
-        errs = posture_error(gpos_all[frames])
+        errs = posture_error(motion.positions()[frames])
         k = int(np.argmin(errs))
-        if errs[k] < rest_err:
-            ref_frame, ref_err = int(frames[k]), float(errs[k])
-    best_err = rest_err if ref_frame is None else ref_err
-    if best_err > POSTURE_TOLERANCE_DEG:
+        if errs[k] < ref.error:
+            f = int(frames[k])
+            end = motion.end_site_positions()[f] if len(motion.end_parents) else np.zeros((0, 3))
+            ref = _Reference(motion.positions()[f], end, motion.global_rotations()[f], f, float(errs[k]))
+    if ref.error > POSTURE_TOLERANCE_DEG:
         raise ConversionError(
-            f"the skeleton's joints are named like a {sk.kind} ({jm.convention!r}) but its posture is not "
-            f"(spine-to-leg angle off by {best_err:.0f} degrees from skeleton {sk.name!r}): not converting"
+            f"the skeleton's joints are named like a {sk.kind} but its posture is not "
+            f"(spine-to-leg angle off by {ref.error:.0f} degrees from skeleton {sk.name!r}): not converting"
         )
-    if ref_frame is None:
-        ref_pos = rest
-        ref_end = rest_end
-        ref_rot = None
-        reference = "rest"
-    else:
-        ref_pos = motion.positions()[ref_frame]
-        ref_end = motion.end_site_positions()[ref_frame] if len(motion.end_parents) else np.zeros((0, 3))
-        ref_rot = motion.global_rotations()[ref_frame]
-        reference = f"frame {ref_frame}"
-        notes.append(f"the rest pose is not a usable {sk.kind} pose; rest-pose correction taken from frame {ref_frame}")
-    s_sp, s_leg, s_ac = _posture(ref_pos, ix, top)
+    return ref
+
+
+def _axis_change(ref: _Reference, sk: Skeleton, ix: dict, tix: dict, top: str):
+    """(A, body): A the source -> canonical axis permutation; body the canonical rest -> source
+    reference rotation of the pelvis (after A)."""
+    s_sp, s_leg, s_ac = _posture(ref.pos, ix, top)
+    t_sp, t_leg, t_ac = _posture(sk.rest_positions(), tix, top)
     src_v = np.stack([_unit(s_ac), _unit(s_sp), _unit(s_leg)])
     dst_v = np.stack([_unit(t_ac), _unit(t_sp), _unit(t_leg)])
     wts = np.array([1.0, 1.0 if top != "Hips" else 0.0, 1.0])
     R = _kabsch(src_v, dst_v, wts)  # source world -> canonical, in the reference pose
-    if ref_frame is None:
+    if ref.frame is None:
         A = _snap(R)
-    else:
+    else:  # a frame's heading is the actor's, not the file's: only the up axis is fixed
         A = _rotation_onto_y(_snap(R).T @ np.array([0.0, 1.0, 0.0]))
-    up_axis = _axis_name(A.T @ np.array([0.0, 1.0, 0.0]))
-    if up_axis != "+Y":
-        notes.append(f"source is {up_axis}-up; turned to +Y up")
-    qA = quat.from_matrix(A)
-    toes = [(ix[S + "Foot"], ix[S + "ToeBase"]) for S in SIDES if S + "ToeBase" in ix]
-    if ref_frame is None and toes and all((A @ (ref_pos[t] - ref_pos[f]))[2] < 0 for f, t in toes) and sk.kind == "biped":
-        notes.append("the toes point backwards after the axis change: the file's left/right labels may be swapped")
+    body = _kabsch(dst_v, src_v @ A.T, wts)
+    return A, body
 
-    # ---- units, root scale ------------------------------------------------------------------
+
+def _units(rest, trest, ix: dict, tix: dict, sk: Skeleton, notes: list[str]) -> tuple[str, float, float]:
+    """(unit name, metres per unit, root scale = target leg / source leg)."""
+
     def leg_len(pos, names):
         return 0.5 * sum(
             np.linalg.norm(pos[names[S + "Leg"]] - pos[names[S + "UpLeg"]]) + np.linalg.norm(pos[names[S + "Foot"]] - pos[names[S + "Leg"]])
@@ -507,16 +289,23 @@ def convert(motion: Motion, skeleton: str | Skeleton = "human", fps: float | Non
     L_t = float(leg_len(trest, tix))
     unit, scale = _unit_guess(L_s, L_t)
     root_scale = L_t / max(L_s, 1e-12)
-    if abs(math.log(L_s * scale / L_t)) > math.log(1.6):
+    if abs(math.log(max(L_s * scale, 1e-300) / L_t)) > math.log(1.6):
         notes.append(f"no common unit gives legs like the {sk.name} skeleton's ({L_t:.2f} m); unit taken from the leg-length ratio")
         unit, scale = "?", root_scale
     elif unit != "m":
         notes.append(f"units look like {unit} ({scale:.6g} m per unit)")
+    return unit, scale, root_scale
 
-    # ---- aims ----------------------------------------------------------------------------------
+
+def _find_aims(motion: Motion, sk: Skeleton, tsrc, rest, rest_end, eps):
+    """Target joint -> (rest bone vector in its own frame, source tip ("joint"|"end", index)).
+
+    The tip is the source joint of the next mapped target joint along the aim chain (the
+    vector then sums the offsets of unmapped joints in between, which take the identity);
+    else the source joint's own continuation. Zero-length source bones get no aim."""
     mapped = set(int(s) for s in tsrc if s >= 0)
     aims: dict[int, tuple[np.ndarray, tuple[str, int]]] = {}
-    for j in range(Jt):
+    for j in range(sk.num_joints):
         s = int(tsrc[j])
         if s < 0 or sk.parents[j] < 0:
             continue
@@ -539,53 +328,53 @@ def convert(motion: Motion, skeleton: str | Skeleton = "human", fps: float | Non
         if np.linalg.norm(p_rest - rest[s]) <= eps:
             continue  # zero-length source bone: its direction is undefined
         aims[j] = (v, pt)
+    return aims
 
-    def ref_point(pt):
-        return ref_pos[pt[1]] if pt[0] == "joint" else ref_end[pt[1]]
 
-    # ---- constant corrections from the reference pose ------------------------------------------
-    ref_q = np.broadcast_to(qA, (Js, 4)) if ref_rot is None else quat.mul(qA, ref_rot)
-    ref_pos_c = ref_pos @ A.T
-    ref_end_c = ref_end @ A.T if len(ref_end) else ref_end
-    body = _kabsch(dst_v, np.stack([A @ v for v in src_v]), wts)  # canonical rest -> source reference body
-    T = np.empty((Jt, 4))
-    for j in range(Jt):
+def _corrections(sk: Skeleton, tsrc, aims, ref: _Reference, A, body) -> np.ndarray:
+    """(Jt, 4) constant C_j = Q_s(ref)^-1 * T_j, T_j the target's world rotation in the
+    reference pose: the parent's, turned by the shortest arc onto the source bone (no twist)."""
+    qA = quat.from_matrix(A)
+    ref_q = np.broadcast_to(qA, (len(ref.pos), 4)) if ref.rot is None else quat.mul(qA, ref.rot)
+    pos_c = ref.pos @ A.T
+    end_c = ref.end @ A.T if len(ref.end) else ref.end
+    T = np.empty((sk.num_joints, 4))
+    C = np.zeros((sk.num_joints, 4))
+    for j in range(sk.num_joints):
         p = int(sk.parents[j])
         if p < 0:
             T[j] = quat.from_matrix(body)
-            continue
-        T[j] = T[p]
-        if j in aims:
-            v, pt = aims[j]
-            d = (ref_point(pt) @ A.T) - ref_pos_c[tsrc[j]]
-            T[j] = quat.mul(T[p], quat.between(v, quat.rotate(quat.conj(T[p]), d)))
-    del ref_end_c
-    C = np.zeros((Jt, 4))
-    for j in range(Jt):
+        else:
+            T[j] = T[p]
+            if j in aims:
+                v, pt = aims[j]
+                d = (pos_c[pt[1]] if pt[0] == "joint" else end_c[pt[1]]) - pos_c[tsrc[j]]
+                T[j] = quat.mul(T[p], quat.between(v, quat.rotate(quat.conj(T[p]), d)))
         if tsrc[j] >= 0:
             C[j] = quat.mul(quat.conj(ref_q[tsrc[j]]), T[j])
+    return C
 
-    # ---- every frame: all mapped joints at once ------------------------------------------------
-    # Worked in the source's axes (W_src = Q * C, fixed by the shortest arc onto the source
-    # bone); the axis change qA cancels in every local but the root's.
+
+def _solve_locals(motion: Motion, sk: Skeleton, tsrc, aims, C, A, eps) -> tuple[np.ndarray, np.ndarray]:
+    """(M,) mapped target joints and their local rotations (F, M, 4), every frame at once.
+
+    Worked in the source's axes (W = Q_s * C, fixed by the shortest arc onto the source bone
+    where the bone is not rigid in its source joint); A cancels in every local but the root's."""
+    F = motion.num_frames
     grot = motion.global_rotations()
     gpos = motion.positions()
     M = np.nonzero(tsrc >= 0)[0]
     S = tsrc[M]
-    # A bone that is rigid in its source joint's frame (its tip a direct child with a fixed
-    # offset, or an End Site of the joint) points along the source bone through C alone; the
-    # others (through twist joints, helpers, moving translations) get the per-frame fix.
     trans = motion.translations
     bent: list[tuple[int, int, tuple[str, int]]] = []  # (slot, target joint, tip)
     for i, j in enumerate(M.tolist()):
         if j not in aims:
             continue
         pt = aims[j][1]
-        s_j = int(tsrc[j])
         if pt[0] == "joint":
-            rigid = int(motion.parents[pt[1]]) == s_j and (trans is None or np.ptp(trans[:, pt[1]], axis=0).max() <= eps)
+            rigid = int(motion.parents[pt[1]]) == int(tsrc[j]) and (trans is None or np.ptp(trans[:, pt[1]], axis=0).max() <= eps)
         else:
-            rigid = int(motion.end_parents[pt[1]]) == s_j
+            rigid = int(motion.end_parents[pt[1]]) == int(tsrc[j])
         if not rigid:
             bent.append((i, j, pt))
     Q = tuple(np.ascontiguousarray(c) for c in np.moveaxis(grot[:, S], -1, 0))  # component-major: four (F, M) arrays
@@ -605,28 +394,63 @@ def convert(motion: Motion, skeleton: str | Skeleton = "human", fps: float | Non
         wb = _cmul(_cbetween(u, d), wb)
         for c, cb in zip(w, wb):
             c[:, b] = cb
-    # each target joint's parent world rotation: its nearest mapped ancestor's
-    slot = np.full(Jt, -1)
+    # each target joint's parent world rotation is its nearest mapped ancestor's
+    slot = np.full(sk.num_joints, -1)
     slot[M] = np.arange(len(M))
-    eff = np.empty(Jt, dtype=int)
-    for j in range(Jt):
+    eff = np.empty(sk.num_joints, dtype=int)
+    for j in range(sk.num_joints):
         eff[j] = slot[j] if slot[j] >= 0 else eff[sk.parents[j]]
     parent_slot = np.array([eff[sk.parents[j]] if sk.parents[j] >= 0 else -1 for j in M.tolist()])
     nonroot = parent_slot >= 0
     wp = tuple(c[:, np.maximum(parent_slot, 0)] for c in w)
-    wp = (wp[0], -wp[1], -wp[2], -wp[3])
-    lm = np.stack(_cmul(wp, w), axis=-1)
-    lm[:, ~nonroot] = quat.mul(qA, np.stack(w, axis=-1)[:, ~nonroot])
-    lm = quat.unroll(lm / np.linalg.norm(lm, axis=-1, keepdims=True), axis=0)
+    lm = np.stack(_cmul((wp[0], -wp[1], -wp[2], -wp[3]), w), axis=-1)
+    lm[:, ~nonroot] = quat.mul(quat.from_matrix(A), np.stack(w, axis=-1)[:, ~nonroot])
+    return M, quat.unroll(lm / np.linalg.norm(lm, axis=-1, keepdims=True), axis=0)
+
+
+def convert(motion: Motion, skeleton: str | Skeleton = "human", fps: float | None = None) -> tuple[Motion, MappingReport]:
+    """The motion on `skeleton` (canonical names, +Y up, +Z forward, metres) and how it was mapped.
+
+    Raises ConversionError when the source has no recognisable body of the skeleton's kind."""
+    sk = skeleton if isinstance(skeleton, Skeleton) else load_skeleton(skeleton)
+    jm = map_joints(motion.names, motion.parents, sk)
+    tsrc = jm.source
+    ix = {n: int(tsrc[i]) for i, n in enumerate(sk.names) if tsrc[i] >= 0}
+    tix = {n: i for i, n in enumerate(sk.names)}
+    notes: list[str] = []
+    F, Jt = motion.num_frames, sk.num_joints
+    rest = rest_positions(motion.offsets, motion.parents)
+    rest_end = rest[motion.end_parents] + motion.end_offsets if len(motion.end_parents) else np.zeros((0, 3))
+    eps = 1e-6 * max(float(motion.size), 1e-9)
+
+    top = next((n for n in ("Head", "Neck1", "Neck", "Spine3", "Spine2", "Spine1", "Spine") if n in ix and n in tix), "Hips")
+    try:
+        ref = _choose_reference(motion, sk, ix, tix, rest, rest_end, top)
+    except ConversionError as exc:
+        raise ConversionError(f"{exc} (naming looks like {jm.convention!r})") from None
+    if ref.frame is not None:
+        notes.append(f"the rest pose is not a usable {sk.kind} pose; rest-pose correction taken from frame {ref.frame}")
+    A, body = _axis_change(ref, sk, ix, tix, top)
+    up_axis = _axis_name(A.T @ np.array([0.0, 1.0, 0.0]))
+    if up_axis != "+Y":
+        notes.append(f"source is {up_axis}-up; turned to +Y up")
+    toes = [(ix[S + "Foot"], ix[S + "ToeBase"]) for S in SIDES if S + "ToeBase" in ix]
+    if ref.frame is None and toes and sk.kind == "biped" and all((A @ (ref.pos[t] - ref.pos[f]))[2] < 0 for f, t in toes):
+        notes.append("the toes point backwards after the axis change: the file's left/right labels may be swapped")
+    unit, scale, root_scale = _units(rest, sk.rest_positions(), ix, tix, sk, notes)
+
+    aims = _find_aims(motion, sk, tsrc, rest, rest_end, eps)
+    C = _corrections(sk, tsrc, aims, ref, A, body)
+    M, lm = _solve_locals(motion, sk, tsrc, aims, C, A, eps)
+    gpos = motion.positions()
     root = root_scale * (gpos[:, ix[sk.names[0]]] @ A.T)
     frame_time = motion.frame_time
-    if fps is not None and F > 0 and abs(1.0 / float(fps) - frame_time) >= 1e-12:
-        # resample the mapped joints only: the others stay the identity
-        u = resample_times(F, frame_time, float(fps))
-        lm, root, frame_time = slerp_frames(lm, u), lerp_frames(root, u), 1.0 / float(fps)
-    elif fps is not None:
-        resample_times(F, frame_time, float(fps))  # validates fps
-        frame_time = 1.0 / float(fps)
+    if fps is not None:
+        fps = float(fps)
+        u = resample_times(F, frame_time, fps)  # validates fps
+        if F > 0 and abs(1.0 / fps - frame_time) >= 1e-12:  # the mapped joints only: the others stay identity
+            lm, root = slerp_frames(lm, u), lerp_frames(root, u)
+        frame_time = 1.0 / fps
     local = np.zeros((lm.shape[0], Jt, 4))
     local[..., 0] = 1.0
     local[:, M] = lm
@@ -636,21 +460,20 @@ def convert(motion: Motion, skeleton: str | Skeleton = "human", fps: float | Non
         low = np.median(np.min((gpos[:, feet] @ A.T)[..., 1], axis=1)) * root_scale
         if not -0.1 <= low <= 0.3:
             notes.append(f"the feet are about {low:+.2f} m from y = 0 (the source's ground is elsewhere); left as it is")
-
-    # ---- report -------------------------------------------------------------------------------
-    mapping = {motion.names[int(tsrc[j])]: sk.names[j] for j in range(Jt) if tsrc[j] >= 0}
+    mapped = set(ix.values())
     unmapped = tuple(n for i, n in enumerate(motion.names) if i not in mapped)
-    missing = tuple(sk.names[j] for j in range(Jt) if tsrc[j] < 0)
     if unmapped:
         notes.append(f"{len(unmapped)} source joint(s) not mapped: {', '.join(unmapped[:8])}{' ...' if len(unmapped) > 8 else ''}")
 
     def pt_name(pt):
         if pt[0] == "joint":
             return motion.names[pt[1]]
-        return f"{motion.names[int(motion.end_parents[pt[1]])]}/End Site"
+        p = int(motion.end_parents[pt[1]])
+        nth = int(np.sum(motion.end_parents[: pt[1]] == p))
+        return f"{motion.names[p]}/End Site" + (f" {nth}" if nth else "")
 
     report = MappingReport(
-        mapping=mapping,
+        mapping={motion.names[s]: n for n, s in ix.items()},
         unmapped=unmapped,
         convention=jm.convention,
         scale=float(scale),
@@ -660,9 +483,9 @@ def convert(motion: Motion, skeleton: str | Skeleton = "human", fps: float | Non
         unit=unit,
         root_scale=float(root_scale),
         axes=tuple(tuple(float(x) for x in row) for row in A),
-        reference=reference,
-        aims={sk.names[j]: pt_name(pt) for j, (v, pt) in aims.items()},
-        missing=missing,
+        reference="rest" if ref.frame is None else f"frame {ref.frame}",
+        aims={sk.names[j]: pt_name(pt) for j, (_, pt) in aims.items()},
+        missing=tuple(n for n in sk.names if n not in ix),
     )
     out = Motion(
         names=sk.names,
