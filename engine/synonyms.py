@@ -12,7 +12,12 @@ an upper arm, a Mixamo one a collar; an SMPL ``L_Foot`` is a toe).
 
 Conventions covered: HumanIK/Mixamo, CMU (cgspeed BVH and ASF names),
 Biovision, DAZ/Poser, 3ds Max Biped, Motion Analysis, Bandai Namco, SMPL,
-Second Life, MakeHuman.
+Second Life, MakeHuman (and Unreal's mannequin names on the way).
+
+``map_joints(names, parents, skeleton)`` puts it together: roles, then the
+hierarchy confirms them (limb chains must nest; the pelvis is the common
+ancestor of thighs and collars; spine and neck joints are matched by chain
+order, not by name). It raises ``ConversionError`` when no body is found.
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ import pytest
 
 import engine
 from conftest import corpus_file
-from engine.retarget import map_joints
+from engine.synonyms import map_joints
 from engine.skeleton import load_skeleton
 from engine.synonyms import detect_convention, normalise, role_of
 
