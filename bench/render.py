@@ -37,12 +37,18 @@ TARGETS = {(160, 120): 6.0, (320, 240): 10.0}
 PASSES = 3
 
 
+CPU_MS = [0.0]  # CPU time per call (all threads of this process, incl. llvmpipe's) of the last timed()
+
+
 def timed(fn, n: int) -> list[float]:
+    """Wall-clock ms of each of n calls; CPU_MS[0] gets the process CPU ms per call."""
     out = []
+    c = time.process_time()
     for _ in range(n):
         t = time.perf_counter()
         fn()
         out.append((time.perf_counter() - t) * 1000.0)
+    CPU_MS[0] = (time.process_time() - c) * 1000.0 / max(n, 1)
     return out
 
 
@@ -64,7 +70,7 @@ def bench_render(fr, n: int) -> dict:
     r = Renderer((160, 120))
     res = {}
     print(f"clip {CLIP.name}: {fr.skeleton.num_joints} joints + {len(fr.skeleton.parents) - fr.skeleton.num_joints} end sites, {len(fr.skeleton.bones)} bones; {n} frames per size")
-    print(f"{'size':>9} {'AA':>3} {'median ms':>10} {'mean ms':>8} {'p95 ms':>7} {'baseline ms':>12} {'ratio':>6} {'target':>7}")
+    print(f"{'size':>9} {'AA':>3} {'median ms':>10} {'mean ms':>8} {'p95 ms':>7} {'CPU ms':>7} {'baseline ms':>12} {'ratio':>6} {'target':>7}")
     for size in ((160, 120), (320, 240)):
         cam = camera_fit(fr.joints, Camera(), *size)
         for aa in (False, True):
@@ -80,12 +86,13 @@ def bench_render(fr, n: int) -> dict:
             passes = []
             for _ in range(PASSES):  # best of several passes: the machine is shared
                 t = timed(one, n)
+                cpu = CPU_MS[0]
                 base = timed(lambda: clear_and_read(r, *size), n)
-                passes.append((statistics.median(t), t, statistics.median(base)))
-            med, t, bmed = min(passes, key=lambda p: p[0])
+                passes.append((statistics.median(t), t, statistics.median(base), cpu))
+            med, t, bmed, cpu = min(passes, key=lambda p: p[0])
             target = TARGETS[size] if not aa else None
             verdict = "" if target is None else (f"<= {target:g} {'ok' if med <= target else 'MISSED'}")
-            print(f"{size[0]:>4}x{size[1]:<4} {'on' if aa else 'off':>3} {med:10.2f} {statistics.mean(t):8.2f} {np.percentile(t, 95):7.2f} {bmed:12.2f} {med / bmed:6.1f} {verdict}")
+            print(f"{size[0]:>4}x{size[1]:<4} {'on' if aa else 'off':>3} {med:10.2f} {statistics.mean(t):8.2f} {np.percentile(t, 95):7.2f} {cpu:7.2f} {bmed:12.2f} {med / bmed:6.1f} {verdict}")
             res[f"{size[0]}x{size[1]}{'_aa' if aa else ''}"] = {"median_ms": med, "baseline_ms": bmed}
     frames = [r.render(RenderJob(fr.skeleton, fr.points[i], camera_fit(fr.joints, Camera(), 160, 120), (160, 120), floor=fr.floor)) for i in range(0, 40, 2)]
     big = [r.render(RenderJob(fr.skeleton, fr.points[i], camera_fit(fr.joints, Camera(), 320, 240), (320, 240), floor=fr.floor)) for i in range(0, 40, 2)]
@@ -96,7 +103,7 @@ def bench_render(fr, n: int) -> dict:
 
 def bench_encode(images: dict, n: int) -> None:
     print()
-    print(f"{'format':<34} {'ms/frame':>9} {'bytes/frame':>12}")
+    print(f"{'format':<34} {'ms/frame':>9} {'CPU ms':>7} {'bytes/frame':>12}")
 
     def row(name, fn, imgs, show_bytes=True):
         k = [0]
@@ -109,11 +116,13 @@ def bench_encode(images: dict, n: int) -> None:
             sizes.append(len(fn(img, prev).encode()))
 
         timed(one, 3)
-        med = float("inf")
+        med, cpu = float("inf"), 0.0
         for _ in range(PASSES):
             sizes.clear()
-            med = min(med, statistics.median(timed(one, n)))
-        print(f"{name:<34} {med:9.2f} {int(statistics.mean(sizes)) if show_bytes else '-':>12}")
+            m = statistics.median(timed(one, n))
+            if m < med:
+                med, cpu = m, CPU_MS[0]
+        print(f"{name:<34} {med:9.2f} {cpu:7.2f} {int(statistics.mean(sizes)) if show_bytes else '-':>12}")
         return med
 
     f160, f320, c80 = images["frames160"], images["frames320"], images["frames80x40cells"]

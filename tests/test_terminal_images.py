@@ -247,6 +247,10 @@ def test_avatar_play_writes_halfblock_frames_and_reports_stats(tmp_path):
     s = json.loads(stats.read_text())
     assert s["graphics"] == "halfblock" and s["cells"] == [40, 20]
     assert s["shown"] >= 2 and s["shown"] + s["dropped_by_writer"] <= s["rendered"]
+    # every clock tick is either rendered, dropped unrendered (writer busy) or skipped (late):
+    # the clock keeps real time rather than queueing
+    ticks = s["rendered"] + s["dropped_writer_busy"] + s["late_ticks"]
+    assert abs(ticks - s["seconds"] * s["target_fps"]) <= max(3, 0.15 * ticks), s
     text = out.stdout.decode()
     assert "\x1b[?1049h" in text and text.rstrip().endswith("\x1b[?1049l")
     first = text[text.index("\x1b[2;1H"):]

@@ -38,11 +38,18 @@ class FrameWriter:
         self.fd, self.graphics, self.origin = fd, graphics, origin
         self._cond = threading.Condition()
         self._slot = None
+        self._working = False
         self._stop = False
         self.shown = self.dropped = self.bytes = 0
         self.error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, name="avatar-play-writer", daemon=True)
         self._thread.start()
+
+    @property
+    def busy(self) -> bool:
+        """Still encoding or writing the last frame (or one is waiting)."""
+        with self._cond:
+            return self._working or self._slot is not None
 
     def offer(self, image) -> None:
         with self._cond:
@@ -63,6 +70,7 @@ class FrameWriter:
                     if self._slot is None:
                         return
                     image, self._slot = self._slot, None
+                    self._working = True
                 data = encode(image, self.graphics, self.origin, previous).encode()
                 view = memoryview(data)
                 while view:
@@ -70,6 +78,7 @@ class FrameWriter:
                     view = view[n:]
                 previous = image if self.graphics == "halfblock" else None
                 with self._cond:
+                    self._working = False
                     self.shown += 1
                     self.bytes += len(data)
         except BaseException as exc:  # noqa: BLE001 - reported by the main thread
@@ -148,7 +157,7 @@ def run(args) -> int:
     writer = FrameWriter(out_fd, graphics, origin=(2, 1))
     # warm up before the clock starts: the first frame compiles shaders and uploads meshes
     renderer.render(RenderJob(fr.skeleton, fr.points[0], cam, size, floor=fr.floor))
-    rendered = late = 0
+    rendered = late = busy = 0
     start = time.monotonic()
     next_tick = start
     try:
@@ -162,9 +171,12 @@ def run(args) -> int:
                 if not args.loop:
                     break
                 index %= motion.num_frames
-            image = renderer.render(RenderJob(fr.skeleton, fr.points[index], cam, size, floor=fr.floor, tag=index))
-            rendered += 1
-            writer.offer(image)
+            if writer.busy:  # the terminal has not taken the last frame: drop this one unrendered
+                busy += 1
+            else:
+                image = renderer.render(RenderJob(fr.skeleton, fr.points[index], cam, size, floor=fr.floor, tag=index))
+                rendered += 1
+                writer.offer(image)
             if writer.error is not None:
                 raise writer.error
             key = _key_pressed(in_fd)
@@ -198,8 +210,9 @@ def run(args) -> int:
         "seconds": round(seconds, 3),
         "rendered": rendered,
         "shown": writer.shown,
-        "dropped": writer.dropped + late,
+        "dropped": writer.dropped + late + busy,
         "dropped_by_writer": writer.dropped,
+        "dropped_writer_busy": busy,
         "late_ticks": late,
         "fps_shown": round(writer.shown / seconds, 2) if seconds > 0 else 0.0,
         "bytes_per_frame": round(writer.bytes / writer.shown) if writer.shown else 0,
