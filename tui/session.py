@@ -3,6 +3,7 @@ thread workers that report Progress and DatabaseReady messages to the app's scre
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 from textual.worker import Worker, WorkerCancelled, get_current_worker
@@ -31,6 +32,7 @@ class DatabaseSession:
         self.settings: dict[str, str] = defaults()
         self.clips: list = []  # ClipRows the database was built from
         self.worker: Worker | None = None
+        self._stop = threading.Event()
         self.last_error: str | None = None
         self.history: list[Progress] = []  # the latest progress reports, oldest first
 
@@ -52,15 +54,18 @@ class DatabaseSession:
         if not isinstance(message, Progress) or message.done:
             self.app.post_message(message)
 
-    def _progress_from_thread(self, job: str):
+    def _progress_from_thread(self, job: str, stop: threading.Event):
         worker = get_current_worker()
 
+        def cancelled() -> bool:
+            return stop.is_set() or worker.is_cancelled
+
         def report(fraction: float, text: str = "") -> None:
-            if worker.is_cancelled:
+            if cancelled():
                 raise Cancelled()
             self.app.call_from_thread(self._tell, Progress(job, float(fraction), text))
 
-        return report, (lambda: worker.is_cancelled)
+        return report, cancelled
 
     def _run(self, job: str, fn) -> Worker | None:
         if self.busy:
@@ -72,8 +77,10 @@ class DatabaseSession:
             self._tell(Progress(job, 0.0, problem, done=True, error=problem))
             return None
 
+        stop = self._stop = threading.Event()
+
         def work():
-            report, cancelled = self._progress_from_thread(job)
+            report, cancelled = self._progress_from_thread(job, stop)
             try:
                 result = fn(report, cancelled)
             except (Cancelled, WorkerCancelled, InterruptedError):
@@ -102,8 +109,10 @@ class DatabaseSession:
         self._tell(DatabaseReady(self.database, job))
 
     def cancel(self) -> bool:
+        """Ask the running job to stop at its next progress report. (Not Worker.cancel():
+        a thread worker cancelled before it starts stays RUNNING in Textual 8.)"""
         if self.busy:
-            self.worker.cancel()
+            self._stop.set()
             return True
         return False
 
