@@ -13,12 +13,14 @@ Also reported: the same on the 30 fps walks-and-runs database the tests use.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # a fair scan: one thread, like the tree
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
@@ -64,50 +66,57 @@ def decisions(db, n_queries=400, seed=0):
     """Run a controller with a goal change every 10 frames, timing each forced decision."""
     rng = np.random.default_rng(seed)
     ctrl = SteeringController(db, seed=seed)
-    times, queries, currents = [], [], []
+    times, cpu, queries, currents = [], [], [], []
     for i in range(n_queries):
         if i % 10 == 0:
             ctrl.steer(heading=rng.uniform(-np.pi, np.pi), speed=rng.uniform(0.8, 3.5))
         ctrl.force_search = True
         queries.append(ctrl.query().astype(np.float32))
         currents.append(ctrl.frame)
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         ctrl.step()
         times.append(time.perf_counter() - t0)
-    return np.array(times), np.array(queries), np.array(currents)
+        cpu.append(time.thread_time() - c0)
+    return np.array(times), np.array(queries), np.array(currents), np.array(cpu)
 
 
 def time_search(db, queries, currents, fn, rounds=5):
-    """Seconds per query: the best of `rounds` passes (the machine is shared; the best pass is the least disturbed)."""
-    best = np.inf
+    """Seconds per query, wall and this thread's CPU: the best of `rounds` passes (the
+    machine is shared; the best pass is the least disturbed)."""
+    wall = cpu = np.inf
     for _ in range(rounds):
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         for q, c in zip(queries, currents):
             fn(db, q, c)
-        best = min(best, (time.perf_counter() - t0) / len(queries))
-    return best
+        wall = min(wall, (time.perf_counter() - t0) / len(queries))
+        cpu = min(cpu, (time.thread_time() - c0) / len(queries))
+    return wall, cpu
 
 
 def report(label, db):
     print(f"-- {label}: {db.num_frames} frames, {db.features.shape[1]} features, {len(db.range_starts)} clips")
     runs = [decisions(db) for _ in range(3)]
     step_times = min((r[0] for r in runs), key=np.median)
+    step_cpu = min((r[3] for r in runs), key=np.median)
     queries, currents = runs[0][1], runs[0][2]
-    kd = time_search(db, queries, currents, lambda d, q, c: matching_search(d, q, current=c))
-    naive = time_search(db, queries, currents, lambda d, q, c: matching_search_brute_force(d, q))
+    kd, kd_cpu = time_search(db, queries, currents, lambda d, q, c: matching_search(d, q, current=c))
+    naive, _ = time_search(db, queries, currents, lambda d, q, c: matching_search_brute_force(d, q))
     rows = db.features[db.tree_rows]
     norms = (rows.astype(np.float32) ** 2).sum(axis=1)
 
     def gemv(d, q, c):  # the strongest plain-numpy scan: ||f||^2 - 2 f.q, one matrix-vector product
         return int(np.argmin(norms - 2.0 * (rows @ q)))
 
-    brute = time_search(db, queries, currents, gemv)
+    brute, brute_cpu = time_search(db, queries, currents, gemv)
     agree = np.mean([matching_search(db, q).frame == matching_search_brute_force(db, q).frame for q in queries[:100]])
     med = float(np.median(step_times))
     p99 = float(np.percentile(step_times, 99))
-    print(f"   decision (whole controller step with a search): median {med * 1e3:.3f} ms, p99 {p99 * 1e3:.3f} ms")
+    print(f"   decision (whole controller step with a search): median {med * 1e3:.3f} ms, p99 {p99 * 1e3:.3f} ms wall; "
+          f"median {np.median(step_cpu) * 1e3:.3f} ms CPU (this thread)")
     print(f"   search alone: cKDTree {kd * 1e3:.3f} ms; baseline numpy scan {brute * 1e3:.3f} ms (GEMV form), {naive * 1e3:.3f} ms (difference form)")
-    print(f"   ratio baseline scan / cKDTree search: {brute / kd:.1f}x; same nearest frame {agree:.0%} of queries (ties: repeated clips)")
+    print(f"   CPU: cKDTree {kd_cpu * 1e3:.3f} ms, numpy scan {brute_cpu * 1e3:.3f} ms per query")
+    print(f"   ratio baseline scan / cKDTree search: {brute / kd:.1f}x wall, {brute_cpu / kd_cpu:.1f}x CPU; "
+          f"same nearest frame {agree:.0%} of queries (ties: repeated clips)")
     print(f"   ratio decision / baseline scan: {med / brute:.2f}; target <= 2 ms: {'met' if med <= 2e-3 else 'NOT met'}")
     return med, kd, brute
 
