@@ -51,7 +51,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.run(args) or 0)
     except engine.BvhError as exc:
-        print(f"avatar: {exc}", file=sys.stderr)
+        from avatar.text import printable
+
+        print(f"avatar: {printable(str(exc))}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130
