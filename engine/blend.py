@@ -102,13 +102,15 @@ def root_path(track: RootTrack, path: np.ndarray, position=None, facing=None) ->
 
 def quintic(x0: np.ndarray, v0: np.ndarray, s, n: int) -> np.ndarray:
     """x(s) of the decay with x(0) = x0, x'(0) = v0, x''(0) = 0, reaching 0 (with x', x'')
-    at s = n; 0 from n on. x0, v0 (..., D); s broadcasts against (...)."""
+    at s = n; 0 from n on. x0, v0 (..., D); s broadcasts against (...).
+    x = x0 (1 - 10u^3 + 15u^4 - 6u^5) + v0 n (u - 6u^3 + 8u^4 - 3u^5), u = s / n."""
     T = float(max(n, 1))
-    s = np.clip(np.asarray(s, dtype=float), 0.0, T)[..., None]
-    A = -(6.0 * v0 * T + 12.0 * x0) / (2.0 * T**5)
-    B = (16.0 * v0 * T + 30.0 * x0) / (2.0 * T**4)
-    C = -(12.0 * v0 * T + 20.0 * x0) / (2.0 * T**3)
-    return ((((A * s + B) * s + C) * s) * s + v0) * s + x0
+    u = np.clip(np.asarray(s, dtype=float) / T, 0.0, 1.0)[..., None]
+    u2 = u * u
+    u3 = u2 * u
+    b0 = 1.0 + u3 * (-10.0 + u * (15.0 - 6.0 * u))
+    b1 = T * (u + u3 * (-6.0 + u * (8.0 - 3.0 * u)))
+    return x0 * b0 + v0 * b1
 
 
 @dataclass(frozen=True)
@@ -151,20 +153,20 @@ def jump_offset(rotations, track: RootTrack, prev: Offset, s: int, n: int, i: in
     return Offset(x0, v0, float(h_next - hj), float((h_next - h_prev) - (hj1 - hj)))
 
 
-def jump_offsets_from_rest(rotations, track: RootTrack, i: np.ndarray, j: np.ndarray) -> list[Offset]:
-    """jump_offset for many jumps at once, each with no earlier offset still running."""
+def jump_offsets_from_rest(rotations, track: RootTrack, i: np.ndarray, j: np.ndarray):
+    """jump_offset for many jumps at once, each with no earlier offset still running:
+    arrays x0 (n, J, 3), v0 (n, J, 3), h0 (n,), hv0 (n,)."""
     def p(f):
-        q = np.array(rotations[f], dtype=float)
+        q = rotations[f].astype(float)
         q[:, 0] = track.tilt[f]
         return q
 
     qi, qi1, qj, qj1 = p(i), p(i + 1), p(j), p(j + 1)
-    x0 = quat.log(quat.mul(qi1, quat.conj(qj)))
-    v0 = quat.log(quat.mul(qi1, quat.conj(qi))) - quat.log(quat.mul(qj1, quat.conj(qj)))
+    cj = quat.conj(qj)
+    x0 = quat.log(quat.mul(qi1, cj))
+    v0 = quat.log(quat.mul(qi1, quat.conj(qi))) - quat.log(quat.mul(qj1, cj))
     h = track.height
-    h0 = h[i + 1] - h[j]
-    hv0 = (h[i + 1] - h[i]) - (h[j + 1] - h[j])
-    return [Offset(x0[k], v0[k], float(h0[k]), float(hv0[k])) for k in range(len(i))]
+    return x0, v0, h[i + 1] - h[j], (h[i + 1] - h[i]) - (h[j + 1] - h[j])
 
 
 def render(rotations: np.ndarray, track: RootTrack, path: np.ndarray, blend_frames: int, position=None, facing=None):
@@ -180,17 +182,17 @@ def render(rotations: np.ndarray, track: RootTrack, path: np.ndarray, blend_fram
     if len(jumps) and blend_frames > 0:
         gap = np.diff(np.concatenate(([-(10**6)], jumps)))
         alone = gap > blend_frames  # the previous offset has ended, at t and at t - 1
-        offs: list = [None] * len(jumps)
+        X0 = np.zeros((len(jumps), J, 3))
+        V0 = np.zeros((len(jumps), J, 3))
+        H0 = np.zeros((len(jumps), 1))
+        HV0 = np.zeros((len(jumps), 1))
         idx = np.flatnonzero(alone)
-        for k, o in zip(idx, jump_offsets_from_rest(rotations, track, path[jumps[idx] - 1], path[jumps[idx]])):
-            offs[k] = o
+        X0[idx], V0[idx], H0[idx, 0], HV0[idx, 0] = jump_offsets_from_rest(rotations, track, path[jumps[idx] - 1], path[jumps[idx]])
         for k in np.flatnonzero(~alone):  # inside the previous blend: in order
             t = int(jumps[k])
-            offs[k] = jump_offset(rotations, track, offs[k - 1], int(gap[k]), blend_frames, int(path[t - 1]), int(path[t]))
-        X0 = np.stack([o.x0 for o in offs])
-        V0 = np.stack([o.v0 for o in offs])
-        H0 = np.array([[o.h0] for o in offs])
-        HV0 = np.array([[o.hv0] for o in offs])
+            prev = Offset(X0[k - 1], V0[k - 1], float(H0[k - 1, 0]), float(HV0[k - 1, 0]))
+            o = jump_offset(rotations, track, prev, int(gap[k]), blend_frames, int(path[t - 1]), int(path[t]))
+            X0[k], V0[k], H0[k, 0], HV0[k, 0] = o.x0, o.v0, o.h0, o.hv0
         t_all = np.arange(n)
         k_of = np.searchsorted(jumps, t_all, side="right") - 1
         act = np.flatnonzero(k_of >= 0)

@@ -135,8 +135,8 @@ def export_bvh(motion, path) -> None:
 class Choice:
     """A jump reachable ahead: follow the clip for `frames_ahead` frames to `source`, jump to
     `target`. probability: its share at `source` (its weight over the row's); weight:
-    exp(-D / sigma); reach_probability: that a random walk from now takes exactly this jump
-    first. path: the db frames the output would show (now excluded), root_path (m, 3) world
+    exp(-D / sigma); reach_probability: that the pure Markov walk from now (no dwell) takes exactly
+    this jump first. path: the db frames the output would show (now excluded), root_path (m, 3) world
     root ground positions (y = 0) and facing (m,) along it."""
 
     frames_ahead: int

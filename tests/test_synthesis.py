@@ -137,3 +137,14 @@ def test_a_stale_request_is_dropped_not_followed(db):
     w.request(c)
     w.step()
     assert w._request is None  # dropped: the walker is no longer where the choice was made
+
+
+def test_inertialization_curve_meets_its_boundary_conditions():
+    from engine import blend
+
+    rng = np.random.default_rng(1)
+    x0, v0, n, h = rng.normal(size=(4, 3)), rng.normal(size=(4, 3)), 10, 1e-4
+    x = lambda s: blend.quintic(x0, v0, np.full(4, s), n)  # noqa: E731
+    assert np.allclose(x(0), x0) and np.allclose((x(h) - x(0)) / h, v0, atol=1e-3)
+    assert np.allclose((x(2 * h) - 2 * x(h) + x(0)) / h**2, 0, atol=1e-2)  # no acceleration step
+    assert np.allclose(x(n), 0) and np.allclose(x(n + 5), 0) and np.allclose((x(n) - x(n - h)) / h, 0, atol=1e-3)
