@@ -70,6 +70,7 @@ class AvatarApp(App):
         self.start_screen = start_screen
         self.feed = archive_feed.ArchiveFeed(self.archive_root)
         self.entries: list = []
+        self._polling = False
         self.render_thread = RenderThread(prefer=renderer)
         self.daemon_process = None
         self.session = None  # tui.session.DatabaseSession, created on mount
@@ -161,9 +162,18 @@ class AvatarApp(App):
         screen.action_convert()
 
     # ---- the archive ---------------------------------------------------------------
-    @work(thread=True, exclusive=True, group="archive-poll")
     def poll_archive(self) -> None:
-        rows = self.feed.poll()
+        """Every POLL_SECONDS: read the index in a thread; skip a tick while one still runs."""
+        if not self._polling:
+            self._polling = True
+            self._poll_worker()
+
+    @work(thread=True, group="archive-poll")
+    def _poll_worker(self) -> None:
+        try:
+            rows = self.feed.poll()
+        finally:
+            self._polling = False
         if rows is not None:
             self.call_from_thread(self._entries_arrived, rows)
 
