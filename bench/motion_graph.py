@@ -130,14 +130,15 @@ def main() -> None:
     fake.__dict__["graph"] = g
     fake.__dict__["settings"] = database.Settings(fps=fps, sigma=float(sigma))
     synthesis.random_walk(fake, 100, seed=0)  # warm the tables
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     path = synthesis.random_walk(fake, args.walk, seed=1)
     t1 = time.perf_counter()
     motion = synthesis.render_path(fake, path)
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), time.process_time()
     assert np.isfinite(motion.rotations).all() and np.isfinite(motion.root).all()
     print(f"synthesis: {args.walk} frames, walk {t1 - t0:.3f} s + render {t2 - t1:.3f} s = "
-          f"{args.walk / (t2 - t0):,.0f} frames/s (target >= 10,000); {int((path[1:] != path[:-1] + 1).sum())} jumps")
+          f"{args.walk / (t2 - t0):,.0f} frames/s wall, {args.walk / (c2 - c0):,.0f} frames per CPU second "
+          f"(target >= 10,000); {int((path[1:] != path[:-1] + 1).sum())} jumps")
     walker = synthesis.Walker(fake, seed=1)
     t0 = time.perf_counter()
     for _ in range(2000):
@@ -155,6 +156,11 @@ def main() -> None:
           f"{d['transitions']} transitions ({d['cross_clip_transitions']} between clips), {d['scc_frames']} frames in the SCC; "
           f"created in {t1 - t0:.2f} s")
     print("  stages:", ", ".join(f"{k} {v}" for k, v in d["stages"].items()))
+    synthesis.synthesize(real, 100, seed=0)
+    t0, c0 = time.perf_counter(), time.process_time()
+    synthesis.synthesize(real, args.walk, seed=2)
+    t1, c1 = time.perf_counter(), time.process_time()
+    print(f"  synthesis on it ({d['joints']} joints): {args.walk / (t1 - t0):,.0f} frames/s wall, {args.walk / (c1 - c0):,.0f} per CPU second")
     for k, v in synthesis.measure_quality(real, frames=5000, seed=0).items():
         print(f"  {k:<40} {v:.4g}")
 
