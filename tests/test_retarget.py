@@ -9,7 +9,7 @@ import engine
 from engine.retarget import convert
 from engine.skeleton import load_skeleton
 from conftest import corpus_file, corpus_files
-from retarget_check import LIMB_BONES, bone_angles
+from test_retarget_check import LIMB_BONES, bone_angles
 
 #: corpus files that are not humanoids (synthetic fixtures and a quadruped)
 NOT_HUMANOID = {"sinusoidal.bvh", "full_precision_frame_time.bvh", "rotation_first_root.bvh", "Elephant-idle1.bvh"}

@@ -19,7 +19,7 @@ import engine
 from engine import quat
 from engine.motion import Motion
 from engine.retarget import convert
-from retarget_check import LIMB_BONES, bone_angles
+from test_retarget_check import LIMB_BONES, bone_angles
 
 # T-pose points (metres, +Y up, +Z forward, left +X); "_L" points are mirrored for the right
 P = {

@@ -1,4 +1,4 @@
-"""Shared measurement for the retarget tests: world bone directions, source vs converted."""
+"""Shared measurement for the retarget tests (no tests here): world bone directions, source vs converted."""
 
 from __future__ import annotations
 
