@@ -7,6 +7,7 @@ Subcommand modules import their heavy dependencies inside ``run`` so that
 from __future__ import annotations
 
 import argparse
+import os
 import importlib
 import sys
 
@@ -37,8 +38,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser()
-    if not argv or (argv[0].startswith("--graphics") or argv[0] == "--no-daemon"):
-        # `avatar` alone opens the TUI
+    commands = parser._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+    if not argv or (argv[0].startswith("--graphics") or argv[0] == "--no-daemon") or (
+        argv[0] not in commands and not argv[0].startswith("-") and os.path.isdir(argv[0])
+    ):
+        # `avatar` alone (or `avatar FOLDER`) opens the TUI
         if "tui" in parser._subparsers._group_actions[0].choices:  # type: ignore[union-attr]
             argv = ["tui", *argv]
         else:
