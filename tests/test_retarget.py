@@ -108,8 +108,9 @@ def test_non_humanoids_get_a_clear_error(rel):
     assert issubclass(engine.ConversionError, ValueError)
 
 
-def test_converted_bvh_reads_back_to_the_same_positions(tmp_path):
-    out = engine.to_maximal(_load(corpus_file("cmu_cgspeed_assimp/01_01.bvh")))
+@pytest.mark.parametrize("path", CORPUS, ids=lambda p: f"{p.parent.name}/{p.name}")
+def test_converted_bvh_reads_back_to_the_same_positions(path, tmp_path):
+    out = engine.to_maximal(_load(path).slice(0, 300))
     path = tmp_path / "out.bvh"
     engine.save_bvh(out, path)
     back = engine.load_bvh(path)
