@@ -239,7 +239,10 @@ def _prepare_all(clips, settings, progress=None):
     for n, (name, motion) in enumerate(clips):
         if progress is not None:
             progress(0.3 * n / max(len(clips), 1), f"converting {name}")
-        segs, f = prepare_clip(motion, settings)
+        try:
+            segs, f = prepare_clip(motion, settings)
+        except ValueError as exc:  # engine.ConversionError: not a humanoid we can convert
+            raise DatabaseError(name, f"cannot add this clip: {exc}") from exc
         flips.update(f)
         for n, (m, rng) in enumerate(segs):
             label = name if len(segs) == 1 else f"{name}#{n}"

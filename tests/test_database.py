@@ -169,3 +169,11 @@ def test_progress_reports_and_cancels():
 
     with pytest.raises(Cancelled):
         database.create_database(clips, progress=stop)
+
+
+def test_a_clip_that_cannot_be_converted_is_named_in_the_error(db):
+    from conftest import corpus_file
+
+    elephant = engine.load_bvh(corpus_file("truebones_ganimator/Elephant-idle1.bvh"))
+    with pytest.raises(database.DatabaseError, match="Elephant"):
+        database.add_clips(db, [("Elephant-idle1.bvh", elephant)])
