@@ -43,7 +43,7 @@ def test_avatar_in_tmux_sees_a_dropped_file_and_plays_it(tmp_path):
     root.mkdir()
     sock = f"avatar-e2e-{os.getpid()}"
     env = {**os.environ, "COLORTERM": "truecolor", "PYOPENGL_PLATFORM": "egl", "TERM": "xterm-256color"}
-    cmd = f"cd {ROOT} && exec {sys.executable} -m avatar tui {root} --graphics halfblock"
+    cmd = f"cd {ROOT} && exec {sys.executable} -m avatar {root} --graphics halfblock"
     tmux(sock, "-f", "/dev/null", "new-session", "-d", "-s", "avatar", "-x", "120", "-y", "34", cmd)
     try:
         assert wait_for(lambda: "Archive" in capture(sock), 30), capture(sock)
