@@ -14,6 +14,8 @@ from test_retarget_check import LIMB_BONES, bone_angles
 #: corpus files that are not humanoids (synthetic fixtures and a quadruped)
 NOT_HUMANOID = {"sinusoidal.bvh", "full_precision_frame_time.bvh", "rotation_first_root.bvh", "Elephant-idle1.bvh"}
 CORPUS = [p for p in corpus_files() if p.name not in NOT_HUMANOID]
+#: Bandai Namco's hands end in a zero-length End Site: the source has no hand direction
+UNMEASURABLE = {"dataset-1_walk_happy_001.bvh": {"LeftHand", "RightHand"}}
 MAX_FRAMES = 600  # keep the suite lean: long clips are cut (conversion is per frame anyway)
 
 
@@ -28,10 +30,8 @@ def test_corpus_limb_bones_point_like_the_source(path):
     out, rep = convert(src)
     assert out.names == load_skeleton("human").names
     angles = bone_angles(src, out, rep)
-    # every file has both arms and both legs: the eight long bones are always measured
-    for S in ("Left", "Right"):
-        for n in ("Arm", "ForeArm", "UpLeg", "Leg"):
-            assert S + n in angles, (S + n, rep.mapping)
+    # all 12 bones are measured, except where the source itself has no direction for one
+    assert sorted(angles) == sorted(j for j, _ in LIMB_BONES if j not in UNMEASURABLE.get(path.name, ())), rep.aims
     worst = {k: float(v.max()) for k, v in angles.items()}
     assert max(worst.values()) <= 0.1, worst
 
