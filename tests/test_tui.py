@@ -163,7 +163,10 @@ def test_settings_form_validates_and_escape_closes(indexed_archive):
             assert app.screen is form
             fps.value = "24"
             weights = form.query_one("#field-joint_weights")
-            weights.value = "LeftFoot=2, nonsense"
+            weights.focus()
+            weights.value = ""
+            await pilot.press(*"LeftFoot=2, adpsq")  # screen keys typed into a field are text
+            assert type(app.screen).__name__ == "SettingsScreen" and weights.value == "LeftFoot=2, adpsq"
             await pilot.pause(0.1)
             assert "Joint=weight" in screen_text(app)
             await pilot.press("escape")

@@ -128,7 +128,7 @@ class DatabaseSession:
 
     def default_rows(self) -> list:
         """The walk and run clips (about 40 s at 30 fps on the sample archive: built in ~2 s)."""
-        return [r for r in self.app.entries if r.category in DEFAULT_CATEGORIES and r.status in ("ok", "unindexed")]
+        return [r for r in self.app.entries if r.category in DEFAULT_CATEGORIES and r.status not in ("error", "failed", "duplicate")]
 
     def open_default(self, rebuild: bool = False) -> None:
         """Load ARCHIVE/.avatar/default.avdb, or build it from walk + run clips at 30 fps."""
