@@ -372,7 +372,10 @@ def _solve_locals(motion: Motion, sk: Skeleton, tsrc, aims, C, A, eps) -> tuple[
             continue
         pt = aims[j][1]
         if pt[0] == "joint":
-            rigid = int(motion.parents[pt[1]]) == int(tsrc[j]) and (trans is None or np.ptp(trans[:, pt[1]], axis=0).max() <= eps)
+            c = pt[1]
+            rigid = int(motion.parents[c]) == int(tsrc[j]) and (
+                trans is None or (np.ptp(trans[:, c], axis=0).max() <= eps and np.abs(trans[0, c] - motion.offsets[c]).max() <= eps)
+            )
         else:
             rigid = int(motion.end_parents[pt[1]]) == int(tsrc[j])
         if not rigid:

@@ -412,3 +412,18 @@ def test_swapped_side_labels_are_noticed_and_still_exact():
     assert any("left/right labels may be swapped" in w for w in rep.warnings)
     assert not any("swapped" in w for w in convert(m)[1].warnings)
     assert max(float(v.max()) for v in bone_angles(mirrored, out, rep).values()) <= 0.1
+
+
+def test_per_frame_translations_that_disagree_with_the_offsets():
+    # position channels on every joint (as Bandai Namco and MakeHuman write them): one joint
+    # moves, the others hold translations that differ from their OFFSETs
+    rng = np.random.default_rng(5)
+    m, _ = _motion_of(CONVENTIONS["mixamo"], rng)
+    trans = np.broadcast_to(m.offsets, (m.num_frames, m.num_joints, 3)).copy()
+    trans[:, m.index("mixamorig:Spine1"), 1] += 0.02 * np.sin(np.linspace(0, 6, m.num_frames))
+    wrong = m.offsets.copy()
+    for n in ("mixamorig:LeftForeArm", "mixamorig:RightLeg", "mixamorig:LeftHand"):
+        wrong[m.index(n)] = quat.rotate(quat.from_axis_angle(np.array([0.0, 1.0, 1.0]), 0.3), wrong[m.index(n)])
+    src = m.replace(offsets=wrong, translations=trans)
+    out, rep = convert(src)
+    assert max(float(v.max()) for v in bone_angles(src, out, rep).values()) <= 0.1
