@@ -116,6 +116,8 @@ class Service:
                      "polling" if self.settings.polling else "inotify")
             self._loop()
             self._drain(self.settings.stop_grace)
+            if self._archive_gone():
+                return 1
             html.write_index(self.root, self.conn)
             log.info("stopped")
             return 0
@@ -167,7 +169,16 @@ class Service:
             wait = min(wait, 0.05)  # re-stat files that are still settling
         return max(0.01, min(wait, 0.2))
 
+    def _archive_gone(self) -> bool:
+        """The archive folder (or its .avatar/, where the index lives) vanished or was
+        unmounted: stop rather than take an empty folder for "every file deleted"."""
+        return not os.path.isdir(os.path.join(self.root, archive.DATA_DIR))
+
     def _step(self) -> None:
+        if self._archive_gone():
+            log.warning("%s/%s is gone (archive deleted or unmounted): stopping", printable(self.root), archive.DATA_DIR)
+            self.stopping = True
+            return
         try:
             msg = self.inbox.get(timeout=self._timeout())
             self._handle(msg)
@@ -222,6 +233,8 @@ class Service:
 
     def _rescan(self, reason: str) -> None:
         self.next_rescan = time.monotonic() + self.settings.rescan_every
+        if self._archive_gone():
+            return
         todo = ingest.paths_needing_ingest(self.root, self.conn)
         if todo or reason != "periodic":
             log.info("scan (%s): %d file(s) to check", reason, len(todo))

@@ -117,3 +117,14 @@ def test_an_unreadable_index_is_set_aside_and_rebuilt_from_the_originals(tmp_pat
     finally:
         svc.stop()
         t.join(20)
+
+
+def test_the_daemon_stops_when_its_archive_is_deleted_rather_than_emptying_the_index(tmp_path):
+    root = tmp_path / "archive"
+    root.mkdir()
+    shutil.copy(sample_files()[0], root / "a.bvh")
+    svc, t = _run(root)
+    _wait(lambda: _status(root, "a.bvh") == "ok")
+    shutil.rmtree(root)
+    t.join(10)
+    assert not t.is_alive()
