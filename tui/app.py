@@ -60,7 +60,7 @@ class AvatarApp(App):
 
     def __init__(self, archive_root: str | Path = "archive", graphics: str = "halfblock", clock: Clock = real_clock,
                  start_daemon: bool = True, renderer: str = "auto", default_database: bool = True,
-                 start_screen: str = "archive") -> None:
+                 start_screen: str = "archive", fps: float = 30.0) -> None:
         super().__init__()
         self.archive_root = Path(archive_root).resolve()
         self.graphics = graphics
@@ -68,6 +68,7 @@ class AvatarApp(App):
         self.want_daemon = start_daemon
         self.want_default_database = default_database
         self.start_screen = start_screen
+        self.fps = fps
         self.feed = archive_feed.ArchiveFeed(self.archive_root)
         self.entries: list = []
         self._polling = False
@@ -97,7 +98,7 @@ class AvatarApp(App):
 
     # ---- screens -----------------------------------------------------------------
     def view_args(self) -> dict:
-        return {"render": self.render_thread, "clock": self.clock, "graphics": self.graphics}
+        return {"render": self.render_thread, "clock": self.clock, "graphics": self.graphics, "fps": self.fps}
 
     def make_screen(self, name: str) -> Screen | None:
         module, _, cls = SCREENS_BY_NAME[name].partition(":")

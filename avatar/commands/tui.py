@@ -11,6 +11,9 @@ def add_parser(sub) -> None:
     p.add_argument("--graphics", choices=("auto", "sixel", "kitty", "halfblock"), default="auto",
                    help="how to draw the avatar: terminal graphics, or coloured half-blocks (works everywhere, "
                         "also under tmux and SSH); auto asks the terminal")
+    p.add_argument("--fps", type=float, default=30.0,
+                   help="at most this many pictures a second (default 30; lower it on a slow SSH link: "
+                        "a half-block frame is ~25 KB)")
     p.add_argument("--no-daemon", action="store_true", help="do not start the archive daemon")
     p.add_argument("--screen", choices=("auto", "archive", "databases", "player", "synthesis", "steering"), default="auto",
                    help="the first screen; auto: synthesis when the archive has walk or run clips (the default "
@@ -40,7 +43,7 @@ def run(args) -> int:
         has_clips = any(any((root / c).glob("*.bvh")) for c in ("walk", "run"))
         screen = "synthesis" if has_clips or (root / ".avatar" / "default.avdb").is_file() else "archive"
     app = AvatarApp(root, graphics=resolve_graphics(graphics), start_daemon=not args.no_daemon, renderer=args.renderer,
-                    start_screen=screen)
+                    start_screen=screen, fps=args.fps)
     # a dropped SSH connection (SIGHUP) or a kill (SIGTERM) exits like `q` does, so the
     # daemon this TUI started is stopped; atexit catches the rest
     import atexit

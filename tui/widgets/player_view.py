@@ -21,7 +21,7 @@ from .timeline import Timeline
 from .viewport import Viewport
 from avatar.text import printable
 
-TICK = 1 / 30
+TICK = 1 / 30  # the default tick (30 pictures a second)
 
 
 class PlayerView(Vertical, can_focus=True):
@@ -56,8 +56,9 @@ class PlayerView(Vertical, can_focus=True):
         Binding("r", "reset_camera", "Reset camera", show=False),
     ]
 
-    def __init__(self, render: RenderThread, clock: Clock, graphics: str = "halfblock", **kwargs) -> None:
+    def __init__(self, render: RenderThread, clock: Clock, graphics: str = "halfblock", fps: float = 30.0, **kwargs) -> None:
         super().__init__(**kwargs)
+        self.tick_seconds = 1.0 / max(1.0, float(fps))  # at most this many pictures a second
         self.render_thread = render
         self.clock = clock
         self.graphics = graphics
@@ -80,7 +81,7 @@ class PlayerView(Vertical, can_focus=True):
 
     def on_mount(self) -> None:
         self._last_time = self.clock()
-        self.set_interval(TICK, self.tick)
+        self.set_interval(self.tick_seconds, self.tick)
 
     # ---- attributes down --------------------------------------------------------
     def set_item(self, item: PlayItem, keep_position: bool = False) -> None:
