@@ -86,6 +86,7 @@ class Service:
         self.next_rescan = 0.0
         self.rescan_wanted: str | None = None
         self.html_retry_at = 0.0
+        self.thumbnails_on = settings.thumbnails
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -110,7 +111,7 @@ class Service:
             self._start_observer()
             self._rescan("start-up")
             html.write_index(self.root, self.conn)
-            for e in ingest.entries_needing_thumbnails(self.conn, self.root):
+            for e in ingest.entries_needing_thumbnails(self.conn, self.root) if self.thumbnails_on else ():
                 self.thumb_jobs.put(e)
             log.info("watching %s (pid %d, %s)", printable(self.root), os.getpid(),
                      "polling" if self.settings.polling else "inotify")
@@ -223,7 +224,7 @@ class Service:
                 _log_result(r)
                 if r.action not in ("ignored", "gone", "unchanged"):
                     self.debounce.changed()
-                if r.entry is not None and r.entry.status == "ok" and r.entry.thumbnail_path is None:
+                if self.thumbnails_on and r.entry is not None and r.entry.status == "ok" and r.entry.thumbnail_path is None:
                     self.thumb_jobs.put(r.entry)
                 if r.action == "unstable":
                     self.tracker.touch(msg.key)
@@ -287,6 +288,7 @@ class Service:
         """One thread, one renderer process: thumbnails after ingest, never in its way."""
         conn = archive.open_index(self.root)
         thumbs = worker.ThumbnailWorker(self.settings.limits, nice=10)
+        failures = 0
         while True:
             entry = self.thumb_jobs.get()
             try:
@@ -295,11 +297,14 @@ class Service:
                     continue
                 r = ingest.make_thumbnail(cur, self.root, conn, thumbs)
                 if r.ok:
+                    failures = 0
                     self.inbox.put(_Recorded(cur.path))
                     continue
+                failures += 1
                 log.info("no thumbnail for %s: %s", printable(cur.path), printable(r.message[:300]))
-                if r.message.startswith(("ImportError", "ModuleNotFoundError")):
-                    log.info("thumbnails are off: the renderer is not available")
+                if r.message.startswith(("ImportError", "ModuleNotFoundError")) or failures >= 5:
+                    log.info("thumbnails are off until the daemon restarts: the renderer does not work here")
+                    self.thumbnails_on = False
                     thumbs.close()
                     return
             except Exception:  # noqa: BLE001 - a thumbnail never stops the daemon
