@@ -17,6 +17,11 @@ velocity stay continuous; the velocity difference is spread over the window. Onl
 i, i + 1, j, j + 1 are needed, so it works at clip ends and frame by frame. A jump inside a
 blend starts from what the output shows (the old offset included). Joint 0 is blended as its
 tilt; the root height carries an additive offset the same way.
+
+Feet (optional, `Feet`). While an offset fades, a foot planted in both the previous and the
+current database frame would slide (the legs' offset changes under a root that follows the
+new clip). The root's ground position absorbs it: it moves by minus the planted feet's mean
+horizontal displacement, so they stay put. Outside blends nothing is changed.
 """
 
 from __future__ import annotations
@@ -169,8 +174,59 @@ def jump_offsets_from_rest(rotations, track: RootTrack, i: np.ndarray, j: np.nda
     return x0, v0, h[i + 1] - h[j], (h[i + 1] - h[i]) - (h[j + 1] - h[j])
 
 
-def render(rotations: np.ndarray, track: RootTrack, path: np.ndarray, blend_frames: int, position=None, facing=None):
-    """Output local rotations (n, J, 4) and root positions (n, 3) along a frame path, blended."""
+@dataclass(frozen=True)
+class Feet:
+    """What foot locking needs: per foot the (ankle, toe) joints, the joint chains from the
+    root to them, rest offsets, and per database frame the contacts (F, feet) bool."""
+
+    joints: tuple[tuple[int, int], ...]
+    chain: tuple[int, ...]  # every joint on the way to any foot joint, parents first
+    parents: np.ndarray
+    offsets: np.ndarray
+    contacts: np.ndarray
+
+
+def feet_for(names, parents, offsets, contacts, foot_joints) -> Feet | None:
+    """Feet of a skeleton (foot_joints: [(ankle, toe)] as engine.contacts.foot_joints gives)."""
+    if not foot_joints:
+        return None
+    need = set()
+    for a, t in foot_joints:
+        for j in (a, t):
+            while j >= 0 and j not in need:
+                need.add(j)
+                j = int(parents[j])
+    return Feet(tuple(foot_joints), tuple(sorted(need)), np.asarray(parents), np.asarray(offsets, float), np.asarray(contacts)[:, : len(foot_joints)])
+
+
+def foot_points(feet: Feet, q: np.ndarray, root: np.ndarray) -> np.ndarray:
+    """(..., feet, 2) ground (x, z) of each foot's ankle-toe midpoint, from output local
+    rotations q (..., J, 4) (joint 0 world) and root positions (..., 3)."""
+    grot, gpos = {}, {}
+    for j in feet.chain:
+        p = int(feet.parents[j])
+        if p < 0:
+            grot[j], gpos[j] = q[..., j, :], root
+        else:
+            grot[j] = quat.mul(grot[p], q[..., j, :])
+            gpos[j] = gpos[p] + quat.rotate(grot[p], np.broadcast_to(feet.offsets[j], gpos[p].shape))
+    pts = [0.5 * (gpos[a] + gpos[t]) for a, t in feet.joints]
+    return np.stack(pts, axis=-2)[..., [0, 2]]
+
+
+def foot_lock_steps(feet: Feet, points: np.ndarray, frames: np.ndarray, prev_frames: np.ndarray) -> np.ndarray:
+    """(..., 2) root correction for one step per row: minus the mean displacement of the feet
+    planted at both frames (points (..., 2 [prev, now], feet, 2)); 0 when none is."""
+    c = feet.contacts
+    both = c[frames] & c[prev_frames]  # (..., feet)
+    d = points[..., 1, :, :] - points[..., 0, :, :]
+    k = both.sum(axis=-1, keepdims=True)
+    return -np.where(k > 0, (d * both[..., None]).sum(axis=-2) / np.maximum(k, 1), 0.0)
+
+
+def render(rotations: np.ndarray, track: RootTrack, path: np.ndarray, blend_frames: int, position=None, facing=None, feet: Feet | None = None):
+    """Output local rotations (n, J, 4) and root positions (n, 3) along a frame path, blended
+    (and, with `feet`, feet held while blends fade)."""
     path = np.asarray(path, dtype=np.int64)
     n = len(path)
     J = rotations.shape[1]
@@ -205,4 +261,13 @@ def render(rotations: np.ndarray, track: RootTrack, path: np.ndarray, blend_fram
         height[act] += quintic(H0[k], HV0[k], s, blend_frames)[:, 0]
     q[:, 0] = quat.mul(quat.from_yaw(Y), q[:, 0])
     root = np.stack((P[:, 0], height, P[:, 1]), axis=1)
+    if feet is not None and len(jumps) and blend_frames > 1:
+        t = act[(s >= 1)]  # frames inside a fading blend, after its jump frame
+        t = t[t >= 1]
+        if len(t):
+            both = np.stack((t - 1, t), axis=1)
+            pts = foot_points(feet, q[both], root[both])  # (m, 2, feet, 2)
+            corr = np.zeros((n, 2))
+            corr[t] = foot_lock_steps(feet, pts, path[t], path[t - 1])
+            root[:, [0, 2]] += np.cumsum(corr, axis=0)
     return q, root

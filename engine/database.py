@@ -61,6 +61,7 @@ class Settings:
     contact_height: float = 0.12
     contact_speed: float = 0.7
     blend_time: float = 1.0 / 3.0
+    foot_lock: bool = True
     clean: bool = True
 
     def __post_init__(self):
@@ -290,7 +291,7 @@ def add_clips(db: Database, clips, progress=None) -> Database:
 
 
 #: Settings that only change the last pruning steps or the blending: no distances to recompute.
-RETUNABLE = ("max_per_frame", "prune", "blend_time")
+RETUNABLE = ("max_per_frame", "prune", "blend_time", "foot_lock")
 
 
 def retune(db: Database, **changes) -> Database:

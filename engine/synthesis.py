@@ -113,9 +113,21 @@ def _track(db: Database) -> blend.RootTrack:
     return t
 
 
+def _feet(db: Database):
+    """engine.blend.Feet of the database (None when foot locking is off or there are no feet)."""
+    if not db.settings.foot_lock:
+        return None
+    if "_feet" not in db.__dict__:
+        from .contacts import foot_joints
+
+        db.__dict__["_feet"] = blend.feet_for(db.names, db.parents, db.offsets, db.contacts, foot_joints(db.names))
+    return db.__dict__["_feet"]
+
+
 def render_path(db: Database, path, position=None, facing=None, blend_time: float | None = None):
-    """The Motion of a frame path: blended at jumps, root carried on (engine.blend)."""
-    rot, root = blend.render(db.rotations, _track(db), np.asarray(path), _blend_frames(db, blend_time), position, facing)
+    """The Motion of a frame path: blended at jumps, root carried on, planted feet held while
+    blends fade (engine.blend)."""
+    rot, root = blend.render(db.rotations, _track(db), np.asarray(path), _blend_frames(db, blend_time), position, facing, _feet(db))
     return db.skeleton_motion(rot, root)
 
 
@@ -194,9 +206,10 @@ def choices(db: Database, frame: int, k: int = 5, horizon: float = 2.0, path_tim
         seen.add(key)
         tail = _natural_chain(T, b, m)
         path = np.asarray(chain[: n + 1] + tail, dtype=np.int64)
-        P, Y = blend.root_path(track, path, position, facing)
+        rot, root = blend.render(db.rotations, track, path, _blend_frames(db), position, facing, _feet(db))
+        Y = quat.yaw(rot[:, 0])
         d = float(-db.sigma * np.log(max(w, 1e-300)))
-        out.append(Choice(n, a, b, d, float(w), float(p), float(rp), path[1:], np.stack((P[1:, 0], np.zeros(len(P) - 1), P[1:, 1]), 1), Y[1:]))
+        out.append(Choice(n, a, b, d, float(w), float(p), float(rp), path[1:], np.stack((root[1:, 0], np.zeros(len(root) - 1), root[1:, 2]), 1), Y[1:]))
         if len(out) >= k:
             break
     return out
@@ -235,6 +248,8 @@ class Walker:
         self._since = self._dwell
         self._request: Choice | None = None
         self._request_at = 0
+        self._feet = _feet(db)
+        self._last = None  # the previous Pose, for foot locking
         self.frames_shown = 1
 
     def pose(self, jumped: bool = False) -> Pose:
@@ -249,6 +264,7 @@ class Walker:
     def step(self) -> Pose:
         """Advance one frame: the pending request, else a random successor."""
         f = self.frame
+        prev = self._last if self._last is not None else self.pose()
         u = float(self._rng.random())
         r = self._request
         if r is not None:
@@ -276,7 +292,15 @@ class Walker:
         self._since = self._since + 1 if not jumped else 1
         self.frame = g
         self.frames_shown += 1
-        return self.pose(jumped)
+        pose = self.pose(jumped)
+        if self._feet is not None and 1 <= self._s < self._n and self._n > 1:
+            pts = blend.foot_points(self._feet, np.stack((prev.rotations, pose.rotations)), np.stack((prev.root, pose.root)))
+            corr = blend.foot_lock_steps(self._feet, pts[None], np.array([g]), np.array([f]))[0]
+            self.position = self.position + corr
+            pose = self.pose(jumped)
+        self._last = pose
+        return pose
+
 
     def choices(self, k: int = 5, horizon: float = 2.0, path_time: float = 2.0) -> list[Choice]:
         return choices(self.db, self.frame, k, horizon, path_time, self.position, self.facing)

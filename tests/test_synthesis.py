@@ -79,8 +79,13 @@ def test_jumps_are_smooth_within_natural_velocity_changes(db):
     assert q["walk_blend_window_jump_p99"] <= 1.2 * q["natural_velocity_jump_p99"]
     # the blend matters: raw cuts are worse
     assert q["raw_transition_jump_p50"] > q["walk_cut_jump_p50"]
-    # feet: skating while planted stays small (metres per second)
-    assert q["source_skating_mean_speed"] < 0.2 and q["walk_skating_mean_speed"] < 0.4
+    # feet: skating while planted (metres per second) stays at the source's level with the
+    # foot lock, and the lock is what keeps it there
+    assert q["source_skating_mean_speed"] < 0.2
+    assert q["walk_skating_mean_speed"] <= 1.3 * q["source_skating_mean_speed"]
+    unlocked = synthesis.measure_quality(database.retune(db, foot_lock=False), frames=3000, seed=1)
+    assert unlocked["walk_skating_mean_speed"] > 1.3 * q["walk_skating_mean_speed"]
+    assert unlocked["walk_cut_jump_p99"] == pytest.approx(q["walk_cut_jump_p99"])  # joint angles untouched
 
 
 def test_walker_matches_the_batch_walk_and_takes_requested_choices(db):
