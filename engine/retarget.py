@@ -38,7 +38,7 @@ from . import kinematics, quat
 from .conventions import CENTIMETRE, CMU_UNIT, INCH
 from .motion import Motion, rest_positions
 from .resample import lerp_frames, resample_times, slerp_frames
-from .skeleton import Skeleton, load_skeleton
+from .skeleton import Skeleton, load_skeleton, skeleton_names
 from .synonyms import SIDES, ConversionError, map_joints
 
 
@@ -252,9 +252,20 @@ def _choose_reference(motion: Motion, sk: Skeleton, ix: dict, tix: dict, rest, r
             end = motion.end_site_positions()[f] if len(motion.end_parents) else np.zeros((0, 3))
             ref = _Reference(motion.positions()[f], end, motion.global_rotations()[f], f, float(errs[k]))
     if ref.error > POSTURE_TOLERANCE_DEG:
+        pos = ref.pos
+        sp, leg, _ = _posture(pos, ix, top)
+        angle = float(_angle_deg(sp, leg))
+        hint = ""
+        for other in skeleton_names():
+            o = load_skeleton(other)
+            if o.name != sk.name and top in o.names:
+                o_ix = {n: i for i, n in enumerate(o.names)}
+                o_sp, o_leg, _ = _posture(o.rest_positions(), o_ix, top)
+                if abs(float(_angle_deg(o_sp, o_leg)) - angle) <= POSTURE_TOLERANCE_DEG:
+                    hint += f"; it stands like the {o.kind} skeleton: try skeleton={o.name!r}"
         raise ConversionError(
-            f"the skeleton's joints are named like a {sk.kind} but its posture is not "
-            f"(spine-to-leg angle off by {ref.error:.0f} degrees from skeleton {sk.name!r}): not converting"
+            f"the joints are named like a {sk.kind}'s but the posture is not: spine and legs are "
+            f"{angle:.0f} degrees apart, skeleton {sk.name!r} has {t_angle:.0f}{hint}; not converting"
         )
     return ref
 
