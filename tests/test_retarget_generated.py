@@ -41,10 +41,6 @@ for k, v in list(P.items()):
 SIDE = {"Side": ("Left", "Right"), "S": ("L", "R"), "s": ("l", "r"), "P": ("_L", "_R")}
 
 
-def _legs_arms(**kw):
-    return kw
-
-
 CONVENTIONS = {
     "mixamo": [
         ("mixamorig:Hips", None, "hips", "Hips"),
