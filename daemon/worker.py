@@ -121,10 +121,20 @@ def parse_and_convert_here(path: str, converted_out: str, limits: Limits = Limit
     except (Exception, MemoryError) as exc:
         kind = "" if isinstance(exc, getattr(engine, "ConversionError", ())) else f"{type(exc).__name__}: "
         return ParseResult(True, False, f"a valid BVH, but not convertible to the maximal skeleton: {kind}{exc}",
-                           seconds=time.perf_counter() - t0, **meta), None
+                           convention=_naming(motion), seconds=time.perf_counter() - t0, **meta), None
     meta["warnings"] += tuple(str(w) for w in getattr(report, "warnings", ()) or ())
     return ParseResult(True, True, None, convention=str(getattr(report, "convention", None) or "unknown"),
                        seconds=time.perf_counter() - t0, **meta), converted
+
+
+def _naming(motion) -> str | None:
+    """The source's naming convention even when conversion refused it (for the index)."""
+    try:
+        from engine.synonyms import detect_convention
+
+        return str(detect_convention(list(motion.names)))
+    except Exception:  # noqa: BLE001 - a label, nothing depends on it
+        return None
 
 
 def render_thumbnail_here(motion, out_path: str) -> ThumbnailResult:
