@@ -21,7 +21,8 @@ from .messages import ClipAction, PlayItem
 from .render_thread import RenderThread
 
 # The screen registry: name -> "module:Class" (imported when first shown). The
-# Steering screen (issue 9) lands in tui/screens/steering.py; until then its key says so.
+# Steering screen (issue 9) is tui/screens/steering.py; a registered module that is not
+# there yet makes its key say "not built yet" instead of failing.
 SCREENS_BY_NAME: dict[str, str] = {
     "archive": "tui.screens.archive:ArchiveScreen",
     "databases": "tui.screens.databases:DatabasesScreen",

@@ -28,17 +28,18 @@ class RenderRequest:
     metres_per_unit: float | None = None  # None: guessed from `height`
 
 
-def make_renderer(width: int, height: int, prefer: str = "auto"):
-    """The real offscreen renderer if engine.render is there and works, else the sketch."""
+def make_renderer(width: int, height: int, prefer: str = "auto", notes: list | None = None):
+    """The real offscreen renderer if engine.render is there and works, else the sketch.
+    Why the real one is not used goes into `notes` (nothing is printed: the terminal is
+    Textual's)."""
     if prefer != "sketch":
         try:
             from . import engine_render
 
             return engine_render.make(width, height)
         except Exception as exc:  # no EGL / no engine.render: draw the stick figure
-            import logging
-
-            logging.getLogger(__name__).warning("OpenGL renderer unavailable, using the sketch: %s", exc)
+            if notes is not None:
+                notes.append(f"OpenGL unavailable ({type(exc).__name__}: {exc}); drawing a stick figure")
     from .sketch import SketchRenderer
 
     return SketchRenderer(width, height)
@@ -75,12 +76,11 @@ class RenderThread:
     def _run(self) -> None:
         # make the renderer at once (OpenGL start-up takes seconds), not on the first frame
         size = (160, 90)
-        try:
-            renderer = make_renderer(*size, self.prefer)
-            self.renderer_name = getattr(renderer, "name", type(renderer).__name__)
-        except Exception as exc:
-            self.error = f"{type(exc).__name__}: {exc}"
-            renderer = size = None
+        notes: list[str] = []
+        renderer = make_renderer(*size, self.prefer, notes)
+        self.renderer_name = getattr(renderer, "name", type(renderer).__name__)
+        self.error = notes[0] if notes else None
+        failures = 0
         while True:
             with self._cond:
                 while not self._pending and not self._stop:
@@ -89,11 +89,7 @@ class RenderThread:
                     break
                 _, (target, req) = self._pending.popitem()
             try:
-                if renderer is None:
-                    renderer = make_renderer(req.width, req.pixel_height, self.prefer)
-                    self.renderer_name = getattr(renderer, "name", type(renderer).__name__)
-                    size = (req.width, req.pixel_height)
-                elif size != (req.width, req.pixel_height):
+                if size != (req.width, req.pixel_height):
                     renderer.resize(req.width, req.pixel_height)
                     size = (req.width, req.pixel_height)
                 image = renderer.render(req.positions, req.parents, req.centre, req.height, req.camera,
@@ -101,8 +97,14 @@ class RenderThread:
                 # half-block viewports get their Strips made here too, off the event loop
                 strips = strips_from_image(image) if getattr(target, "graphics", None) == "halfblock" else None
                 self.frames_drawn += 1
-            except Exception as exc:  # keep the thread alive; show the error instead
+            except Exception as exc:  # keep the thread alive; after repeated failures, the sketch
                 self.error = f"{type(exc).__name__}: {exc}"
+                failures += 1
+                if failures >= 3 and self.renderer_name != "sketch":
+                    from .sketch import SketchRenderer
+
+                    renderer, size = SketchRenderer(req.width, req.pixel_height), (req.width, req.pixel_height)
+                    self.renderer_name = "sketch"
                 continue
             target.post_message(FrameReady(image, req.serial, strips))
         close = getattr(renderer, "close", None)

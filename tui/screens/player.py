@@ -79,4 +79,8 @@ class PlayerScreen(Screen):
                 self.query_one("#transitions", RichLog).write(
                     Text(f"{frame:6d}  → {printable(seg.clip)}:{seg.source_frame}"))
             self._segment = seg
+        rt = self.view.render_thread
+        t.append(f"\ndrawn by {rt.renderer_name}", style="dim")
+        if rt.error:
+            t.append(f"\n{printable(rt.error)}", style="yellow")
         self.query_one("#now", Static).update(t)
