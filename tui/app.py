@@ -156,7 +156,17 @@ class AvatarApp(App):
                             self.command_convert)
         yield SystemCommand("Build the default database", "walk + run clips at 30 fps into .avatar/default.avdb",
                             lambda: self.session.open_default(rebuild=True))
+        yield SystemCommand("Database settings", "Edit the settings and rebuild (d, e)", lambda: self._on_screen("databases", "action_settings"))
+        yield SystemCommand("Load a database", "Open a .avdb file (d, o)", lambda: self._on_screen("databases", "action_load"))
+        yield SystemCommand("Save the database", "Write the current database as .avdb (d, w)", lambda: self._on_screen("databases", "action_save"))
+        yield SystemCommand("Save the synthesized motion", "Write the generated motion as BVH (s, w)", lambda: self._on_screen("synthesis", "action_save"))
         yield SystemCommand("Help", "Keys of every screen (?)", self.action_help)
+
+    def _on_screen(self, name: str, action: str) -> None:
+        self.action_show(name)
+        screen = self.get_named_screen(name)
+        if screen is not None:
+            self.call_after_refresh(getattr(screen, action))
 
     def command_convert(self) -> None:
         screen = self.get_named_screen("archive")
