@@ -32,6 +32,8 @@ def render_thumbnail(motion, out_path, size=(160, 120), metres_per_unit: float |
 
     from .renderer import RenderJob, render_service
 
+    if motion.num_frames == 0:
+        raise ValueError("the motion has no frames to draw")
     fr = avatar_frames(motion, metres_per_unit)
     i = representative_frame(fr.joints)
     w, h = int(size[0]), int(size[1])
