@@ -202,14 +202,16 @@ def feet_for(names, parents, offsets, contacts, foot_joints) -> Feet | None:
 def foot_points(feet: Feet, q: np.ndarray, root: np.ndarray) -> np.ndarray:
     """(..., feet, 2) ground (x, z) of each foot's ankle-toe midpoint, from output local
     rotations q (..., J, 4) (joint 0 world) and root positions (..., 3)."""
+    chain = list(feet.chain)
+    M = quat.to_matrix(q[..., chain, :])  # (..., k, 3, 3), one call for the whole chain
     grot, gpos = {}, {}
-    for j in feet.chain:
+    for n, j in enumerate(chain):
         p = int(feet.parents[j])
         if p < 0:
-            grot[j], gpos[j] = q[..., j, :], root
+            grot[j], gpos[j] = M[..., n, :, :], np.asarray(root, float)
         else:
-            grot[j] = quat.mul(grot[p], q[..., j, :])
-            gpos[j] = gpos[p] + quat.rotate(grot[p], np.broadcast_to(feet.offsets[j], gpos[p].shape))
+            grot[j] = grot[p] @ M[..., n, :, :]
+            gpos[j] = gpos[p] + grot[p] @ feet.offsets[j]
     pts = [0.5 * (gpos[a] + gpos[t]) for a, t in feet.joints]
     return np.stack(pts, axis=-2)[..., [0, 2]]
 

@@ -249,7 +249,8 @@ class Walker:
         self._request: Choice | None = None
         self._request_at = 0
         self._feet = _feet(db)
-        self._last = None  # the previous Pose, for foot locking
+        self._last = self.pose()  # the frame shown, and its feet once computed (foot locking)
+        self._last_points = None
         self.frames_shown = 1
 
     def pose(self, jumped: bool = False) -> Pose:
@@ -264,7 +265,6 @@ class Walker:
     def step(self) -> Pose:
         """Advance one frame: the pending request, else a random successor."""
         f = self.frame
-        prev = self._last if self._last is not None else self.pose()
         u = float(self._rng.random())
         r = self._request
         if r is not None:
@@ -294,13 +294,17 @@ class Walker:
         self.frames_shown += 1
         pose = self.pose(jumped)
         if self._feet is not None and 1 <= self._s < self._n and self._n > 1:
-            pts = blend.foot_points(self._feet, np.stack((prev.rotations, pose.rotations)), np.stack((prev.root, pose.root)))
-            corr = blend.foot_lock_steps(self._feet, pts[None], np.array([g]), np.array([f]))[0]
+            if self._last_points is None:  # the previous frame's feet (kept from the last step)
+                self._last_points = blend.foot_points(self._feet, self._last.rotations, self._last.root)
+            now = blend.foot_points(self._feet, pose.rotations, pose.root)
+            corr = blend.foot_lock_steps(self._feet, np.stack((self._last_points, now))[None], np.array([g]), np.array([f]))[0]
             self.position = self.position + corr
-            pose = self.pose(jumped)
+            pose = Pose(pose.frame, pose.rotations, pose.root + np.array([corr[0], 0.0, corr[1]]), jumped)
+            self._last_points = now + corr
+        else:
+            self._last_points = None
         self._last = pose
         return pose
-
 
     def choices(self, k: int = 5, horizon: float = 2.0, path_time: float = 2.0) -> list[Choice]:
         return choices(self.db, self.frame, k, horizon, path_time, self.position, self.facing)
