@@ -201,3 +201,25 @@ def test_convert_from_the_command_palette_writes_a_maximal_skeleton_bvh(indexed_
     converted = engine.load_bvh(out)
     assert converted.num_frames == source.num_frames
     assert converted.names != source.names  # canonical joint names of the maximal skeleton
+
+
+@pytest.mark.parametrize("graphics", ["sixel", "kitty"])
+def test_terminal_graphics_viewports_show_frames(indexed_archive, graphics):
+    clock = ManualClock()
+
+    async def run():
+        app = new_app(indexed_archive, clock=clock, graphics=graphics)
+        async with app.run_test(size=(90, 28)) as pilot:
+            assert await until(pilot, lambda: len(app.entries) == 3)
+            app.screen.query_one("ClipTable").move_cursor(row=[r.category for r in app.entries].index("walk"))
+            await pilot.press("enter")
+            assert await until(pilot, lambda: type(app.screen).__name__ == "PlayerScreen" and app.screen.query("Viewport"))
+            viewport = app.screen.query_one("Viewport")
+            assert viewport.graphics == graphics and viewport._picture is not None
+            assert await until(pilot, lambda: viewport.frames_shown >= 1)
+            shown = viewport.frames_shown
+            clock.advance(0.5)
+            assert await until(pilot, lambda: viewport.frames_shown > shown)
+            assert viewport._picture.image is not None  # a PIL image handed to textual-image
+
+    asyncio.run(run())
