@@ -324,3 +324,37 @@ def test_camera_pan_zoom_and_orbit_move_the_projection_as_promised():
     assert project(centre + (0.0, 0.0, -0.5), turned, W, H)[0][0] > W / 2 + 1
     assert np.isclose(project(side, turned, W, H)[0][0], W / 2)
     assert camera_orbit(cam, 0, 200).pitch == 89.0
+
+
+def test_osmesa_is_selectable_and_draws_the_same_picture(service, tmp_path):
+    """PYOPENGL_PLATFORM=osmesa in a fresh process (the platform is fixed at import)."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+    from engine.render.camera import Camera
+    from engine.render.frames import avatar_frames
+    from engine.render.renderer import RenderJob
+
+    code = (
+        "import sys, numpy as np, engine\n"
+        "from engine.render.frames import avatar_frames\n"
+        "from engine.render.renderer import Renderer, RenderJob\n"
+        "from engine.render.camera import Camera\n"
+        "fr = avatar_frames(engine.load_bvh(sys.argv[1]))\n"
+        "r = Renderer((96, 72))\n"
+        "np.save(sys.argv[2], r.render(RenderJob(fr.skeleton, fr.points[60], Camera(distance=3.5), (96, 72), floor=fr.floor)))\n"
+        "import OpenGL; print(OpenGL.platform.PLATFORM.__class__.__name__)\n"
+    )
+    bvh = SAMPLE_ARCHIVE / "walk" / "walk_02_01.bvh"
+    env = {**__import__("os").environ, "PYOPENGL_PLATFORM": "osmesa"}
+    out = subprocess.run([sys.executable, "-c", code, str(bvh), str(tmp_path / "o.npy")], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    if out.returncode != 0 and "OSMesa" in out.stderr and "cannot start" in out.stderr:
+        pytest.skip(f"OSMesa is not installed: {out.stderr[-300:]}")
+    assert out.returncode == 0, out.stderr
+    assert "OSMesa" in out.stdout
+    osmesa = np.load(tmp_path / "o.npy")
+    fr = avatar_frames(engine.load_bvh(bvh))
+    egl = service.render(RenderJob(fr.skeleton, fr.points[60], Camera(distance=3.5), (96, 72), floor=fr.floor))
+    assert osmesa.shape == egl.shape
+    assert np.abs(osmesa.astype(int) - egl).mean() < 2.0
