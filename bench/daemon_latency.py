@@ -8,6 +8,7 @@ content (a trailing newline more) so nothing is a duplicate. Throughput: 100 fil
 (the sample clips, cycled, distinct content) dropped at once, until all are indexed and
 listed. Baseline, in this process: parse + convert (+ write the converted file) of the
 same file(s) with the engine directly, no daemon. Target: median latency <= 1 s.
+`--latency-only` skips the throughput part.
 """
 
 from __future__ import annotations
@@ -105,6 +106,9 @@ def main() -> int:
         med = statistics.median(latencies)
         p90 = latencies[int(0.9 * (len(latencies) - 1))]
 
+        if "--latency-only" in sys.argv:
+            report_latency(data, baseline, latencies, med, p90)
+            return 0
         samples = sorted(p for p in (ROOT / "archive").rglob("*.bvh") if ".avatar" not in p.parts)
         many = [(f"many/{i:03d}_{p.name}", p.read_bytes() + b"\n" * (i // len(samples) + 1), p)
                 for i, p in enumerate(samples[i % len(samples)] for i in range(MANY))]
@@ -129,20 +133,25 @@ def main() -> int:
         log.close()
         shutil.rmtree(tmp, ignore_errors=True)
 
-    conv = "parse + convert" if _have_retarget() else "parse only (engine.retarget not in the tree)"
-    print(f"file: {BIG.name}, {len(data) / 1e6:.2f} MB; baseline = in-process {conv}")
-    print(f"baseline in-process: {baseline * 1000:.0f} ms per 2 MB file")
-    print(f"latency drop -> indexed + on index.html: median {med * 1000:.0f} ms, p90 {p90 * 1000:.0f} ms, "
-          f"min {latencies[0] * 1000:.0f} ms over {TRIALS} drops  (target median <= 1000 ms: "
-          f"{'met' if med <= 1.0 else 'MISSED'})")
-    print(f"  = {med / baseline:.1f} x the in-process time (the rest: 0.3 s quiet period, hashing, "
-          f"worker fork, SQLite, HTML debounce)")
+    report_latency(data, baseline, latencies, med, p90)
     print(f"throughput, {MANY} files ({total_bytes / 1e6:.0f} MB) dropped at once: {took:.2f} s, "
           f"{MANY / took:.1f} files/s, {total_bytes / 1e6 / took:.1f} MB/s")
     print(f"  in-process serial baseline for the same files: {serial:.2f} s -> daemon/baseline = {took / serial:.2f}")
     print(f"  {thumbs}")
     print(f"machine load average at the end: {os.getloadavg()[0]:.1f} (2 cores)")
     return 0
+
+
+def report_latency(data, baseline, latencies, med, p90) -> None:
+    conv = "parse + convert + save" if _have_retarget() else "parse only (engine.retarget not in the tree)"
+    print(f"file: {BIG.name}, {len(data) / 1e6:.2f} MB; baseline = in-process {conv}")
+    print(f"baseline in-process: {baseline * 1000:.0f} ms per 2 MB file")
+    print(f"latency drop -> indexed + on index.html: median {med * 1000:.0f} ms, p90 {p90 * 1000:.0f} ms, "
+          f"min {latencies[0] * 1000:.0f} ms over {TRIALS} drops  (target median <= 1000 ms: "
+          f"{'met' if med <= 1.0 else 'MISSED'})")
+    print(f"  = {med / baseline:.2f} x the in-process time; daemon overhead (median - baseline) "
+          f"{(med - baseline) * 1000:.0f} ms: settling (0.1 s after close), hashing, worker fork, SQLite, HTML")
+    print(f"machine load average: {os.getloadavg()[0]:.1f} (2 cores)")
 
 
 def _have_retarget() -> bool:
