@@ -62,9 +62,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:
-        # `avatar ... | head`: the reader went away; say nothing more
-        import os
-
+        # `avatar ... | head`: the reader went away; say nothing more (os: imported at the top;
+        # a local import here would make `os` local to all of main())
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141
