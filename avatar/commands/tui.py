@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 
 
 def add_parser(sub) -> None:
@@ -44,15 +45,35 @@ def run(args) -> int:
         screen = "synthesis" if has_clips or (root / ".avatar" / "default.avdb").is_file() else "archive"
     app = AvatarApp(root, graphics=resolve_graphics(graphics), start_daemon=not args.no_daemon, renderer=args.renderer,
                     start_screen=screen, fps=args.fps)
-    # a dropped SSH connection (SIGHUP) or a kill (SIGTERM) exits like `q` does, so the
-    # daemon this TUI started is stopped; atexit catches the rest
-    import atexit
+    # A dropped SSH connection (SIGHUP) or a kill (SIGTERM) exits like `q` does, so the
+    # daemon this TUI started is stopped. When the terminal vanishes mid-exit, Textual's
+    # input and writer threads can be left running (spinning on the dead pty) and would keep
+    # the process alive: so after the app returns, or 5 s after a signal, the process ends
+    # with os._exit once the daemon is stopped.
     import signal
+    import threading
 
     from tui import archive_feed
 
+    def finish(code: int) -> None:
+        archive_feed.stop_daemon(app.daemon_process)
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        except Exception:
+            pass
+        os._exit(code)
+
+    def on_signal(signum, _frame) -> None:
+        app.exit(return_code=128 + signum)
+        timer = threading.Timer(5.0, finish, args=(128 + signum,))
+        timer.daemon = True
+        timer.start()
+
     for sig in (signal.SIGHUP, signal.SIGTERM):
-        signal.signal(sig, lambda *_: app.exit())
-    atexit.register(lambda: archive_feed.stop_daemon(app.daemon_process))
-    app.run()
+        signal.signal(sig, on_signal)
+    try:
+        app.run()
+    finally:
+        finish(app.return_code or 0)
     return 0
