@@ -26,6 +26,27 @@ def capture(sock, colours=False):
     return tmux(sock, "capture-pane", "-p", *(["-e"] if colours else []), "-t", "avatar").stdout
 
 
+def process_gone(pid: int) -> bool:
+    """Exited (a zombie waiting for tmux counts) or never there."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] == "Z"
+    except FileNotFoundError:
+        return True
+
+
+def pane_pid(sock) -> int:
+    return int(tmux(sock, "display-message", "-p", "-t", "avatar", "#{pane_pid}").stdout.strip())
+
+
+def stop_tmux(sock, pid: int | None) -> None:
+    """Kill the tmux server; never leave the TUI behind (kill it by its pid if it lingers)."""
+    tmux(sock, "kill-server", check=False)
+    if pid is not None and not wait_for(lambda: process_gone(pid), 10):
+        os.kill(pid, signal.SIGKILL)
+        pytest.fail(f"the TUI (pid {pid}) outlived its terminal")
+
+
 def wait_for(predicate, seconds):
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
@@ -45,7 +66,9 @@ def test_avatar_in_tmux_sees_a_dropped_file_and_plays_it(tmp_path):
     env = {**os.environ, "COLORTERM": "truecolor", "PYOPENGL_PLATFORM": "egl", "TERM": "xterm-256color"}
     cmd = f"cd {ROOT} && exec {sys.executable} -m avatar {root} --graphics halfblock"
     tmux(sock, "-f", "/dev/null", "new-session", "-d", "-s", "avatar", "-x", "120", "-y", "34", cmd)
+    pid = None
     try:
+        pid = pane_pid(sock)
         assert wait_for(lambda: "Archive" in capture(sock), 30), capture(sock)
         assert wait_for(lambda: archive.daemon_running(root), 30), "the TUI did not start the daemon"
         (root / "walk").mkdir()
@@ -64,8 +87,9 @@ def test_avatar_in_tmux_sees_a_dropped_file_and_plays_it(tmp_path):
         assert len(set(pictures)) > 1, "the avatar did not move"
         tmux(sock, "send-keys", "-t", "avatar", "q")
         assert wait_for(lambda: not archive.daemon_running(root), 20), "the daemon the TUI started still runs"
+        assert wait_for(lambda: process_gone(pid), 20), "the TUI did not exit on q"
     finally:
-        tmux(sock, "kill-server", check=False)
+        stop_tmux(sock, pid)
 
 
 def test_a_hangup_stops_the_daemon_the_tui_started(tmp_path):
@@ -77,10 +101,13 @@ def test_a_hangup_stops_the_daemon_the_tui_started(tmp_path):
     sock = f"avatar-e2e-hup-{os.getpid()}"
     cmd = f"cd {ROOT} && exec {sys.executable} -m avatar tui {root} --graphics halfblock"
     tmux(sock, "-f", "/dev/null", "new-session", "-d", "-s", "avatar", "-x", "100", "-y", "30", cmd)
+    pid = None
     try:
+        pid = pane_pid(sock)
         assert wait_for(lambda: archive.daemon_running(root), 30), "the TUI did not start the daemon"
-        pid = int(tmux(sock, "display-message", "-p", "-t", "avatar", "#{pane_pid}").stdout.strip())
         os.kill(pid, signal.SIGHUP)
+        tmux(sock, "kill-server", check=False)  # as when SSH drops: the terminal goes too
         assert wait_for(lambda: not archive.daemon_running(root), 20), "the daemon outlived the hung-up TUI"
+        assert wait_for(lambda: process_gone(pid), 20), "the hung-up TUI did not exit"
     finally:
-        tmux(sock, "kill-server", check=False)
+        stop_tmux(sock, pid)
