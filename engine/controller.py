@@ -84,7 +84,7 @@ def halflife_to_damping(halflife: float) -> float:
 
 def spring_velocity_step(pos, vel, acc, desired_vel, halflife: float, dt: float):
     """Holden's spring character controller: exact update of position, velocity and
-    acceleration towards a desired velocity."""
+    acceleration towards a desired velocity (dt may be an array of times, e.g. (3, 1))."""
     y = halflife_to_damping(halflife) / 2.0
     j0 = vel - desired_vel
     j1 = acc + j0 * y
@@ -247,19 +247,12 @@ class SteeringController:
             lead = self.sim_position - path_point_at(self.path, self.path_progress)
             fade = 1.0 - np.asarray(TRAJECTORY_TIMES)[:, None]
             return pts + lead * fade, path_heading_at(self.path, ss)
-        pos, vel, acc = self.sim_position, self.sim_velocity, self.sim_acceleration
-        ang, angv = self.sim_heading, self.sim_angular_velocity
-        out_p, out_h = [], []
-        desired_vel = self._desired_velocity()
-        t_prev = 0.0
-        for t in TRAJECTORY_TIMES:
-            step = t - t_prev
-            pos, vel, acc = spring_velocity_step(pos, vel, acc, desired_vel, s.simulation_halflife, step)
-            ang, angv = spring_angle_step(ang, angv, self.desired_heading, s.turn_halflife, step)
-            out_p.append(pos)
-            out_h.append(ang)
-            t_prev = t
-        return np.array(out_p), np.array(out_h)
+        # the springs' exact solutions, evaluated at the three times at once (the goal is held)
+        t = np.asarray(TRAJECTORY_TIMES)
+        pos, _, _ = spring_velocity_step(self.sim_position, self.sim_velocity, self.sim_acceleration,
+                                         self._desired_velocity(), s.simulation_halflife, t[:, None])
+        ang, _ = spring_angle_step(self.sim_heading, self.sim_angular_velocity, self.desired_heading, s.turn_halflife, t)
+        return pos, ang
 
     def query(self) -> np.ndarray:
         """The normalised query for the current state."""
