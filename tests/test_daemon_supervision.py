@@ -125,6 +125,8 @@ def test_the_daemon_stops_when_its_archive_is_deleted_rather_than_emptying_the_i
     shutil.copy(sample_files()[0], root / "a.bvh")
     svc, t = _run(root)
     _wait(lambda: _status(root, "a.bvh") == "ok")
-    shutil.rmtree(root)
-    t.join(10)
+    root.rename(tmp_path / "gone")  # atomic: deleted or unmounted, as far as the daemon can tell
+    t.join(20)
     assert not t.is_alive()
+    conn = archive.open_index(tmp_path / "gone", readonly=True)
+    assert [e.path for e in archive.list_entries(conn)] == ["a.bvh"]  # nothing was "removed"
