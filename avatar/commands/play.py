@@ -136,7 +136,7 @@ def run(args) -> int:
         print(f"avatar play: {exc}", file=sys.stderr)
         return 2
     try:
-        cam = camera_from_spec(args.camera, fr.joints, *size)
+        cam = camera_from_spec(args.camera, fr.points, *size)
         renderer = Renderer(size)
     except (RenderError, ValueError) as exc:
         print(f"avatar play: {exc}", file=sys.stderr)

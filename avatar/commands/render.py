@@ -71,7 +71,7 @@ def run(args) -> int:
             if not idx:
                 print(f"avatar render: no frames in {args.frames!r} (the clip has {motion.num_frames})", file=sys.stderr)
                 return 2
-            cam = camera_from_spec(args.camera, fr.joints[idx], *size)
+            cam = camera_from_spec(args.camera, fr.points[idx], *size)
             n = render_gif(motion, out, size, frames, stride, cam, metres_per_unit=args.metres_per_unit)
             print(f"{printable(out)}: {n} frames, {size[0]}x{size[1]}, {motion.frame_time * stride * 1000:.1f} ms a frame")
         else:
@@ -80,7 +80,7 @@ def run(args) -> int:
                 print(f"avatar render: no frames in {args.frames!r} (the clip has {motion.num_frames})", file=sys.stderr)
                 return 2
             i = idx[0]
-            cam = camera_from_spec(args.camera, fr.joints[i : i + 1], *size)
+            cam = camera_from_spec(args.camera, fr.points[i : i + 1], *size)
             image = render_service().render(RenderJob(fr.skeleton, fr.points[i], cam, size, floor=fr.floor, antialias=True))
             Image.fromarray(image).save(out, format="PNG")
             print(f"{printable(out)}: frame {i}, {size[0]}x{size[1]}")

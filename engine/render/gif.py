@@ -39,7 +39,7 @@ def render_images(motion, indices, size=(320, 240), camera: Camera | None = None
 
     fr = avatar_frames(motion, metres_per_unit)
     w, h = int(size[0]), int(size[1])
-    cam = camera if camera is not None else camera_fit(fr.joints[list(indices)], Camera(), w, h)
+    cam = camera if camera is not None else camera_fit(fr.points[list(indices)], Camera(), w, h)
     service = render_service()
     for i in indices:
         yield i, service.render(RenderJob(fr.skeleton, fr.points[i], cam, (w, h), style, fr.floor, antialias=antialias, tag=i))

@@ -37,7 +37,7 @@ def render_thumbnail(motion, out_path, size=(160, 120), metres_per_unit: float |
     fr = avatar_frames(motion, metres_per_unit)
     i = representative_frame(fr.joints)
     w, h = int(size[0]), int(size[1])
-    cam = camera or camera_fit(fr.joints[i : i + 1], Camera(yaw=35.0, pitch=10.0), w, h)
+    cam = camera or camera_fit(fr.points[i : i + 1], Camera(yaw=35.0, pitch=10.0), w, h)
     image = render_service().render(RenderJob(fr.skeleton, fr.points[i], cam, (w, h), floor=fr.floor, antialias=True, tag=i))
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)
