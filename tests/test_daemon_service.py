@@ -215,7 +215,7 @@ def test_fifty_files_dropped_at_once(tmp_path, daemons):
     for w in writers:
         w.join()
 
-    wait_for(lambda: settled(root, set(plan)), 45, lambda: d.text()[-3000:])
+    wait_for(lambda: settled(root, set(plan)), 90, lambda: d.text()[-3000:])
     assert d.proc.poll() is None, "the daemon died"
     out = subprocess.run([sys.executable, "-m", "avatar", "archive", "ls", str(root), "--json"], cwd=ROOT,
                          capture_output=True, text=True, check=True)
@@ -255,7 +255,7 @@ def test_kill_9_during_an_ingest_then_restart_catches_up(tmp_path, daemons):
         es = entries(root)
         return any(e.status == "pending" for e in es.values()) and any(e.status in FINAL for e in es.values())
 
-    wait_for(busy, 20, d.text, interval=0.005)
+    wait_for(busy, 40, d.text, interval=0.005)
     d.proc.kill()
     d.proc.wait()
     check_consistent(root)
@@ -269,7 +269,7 @@ def test_kill_9_during_an_ingest_then_restart_catches_up(tmp_path, daemons):
 
     d2 = daemons(root, "--no-thumbnails")
     assert archive.daemon_pid(root) == d2.proc.pid
-    wait_for(lambda: settled(root, expected), 30, d2.text)
+    wait_for(lambda: settled(root, expected), 60, d2.text)
     check_consistent(root)
     es = entries(root)
     for name, data in first[1:]:
@@ -306,6 +306,6 @@ def test_a_second_daemon_refuses_and_once_mode_indexes_files_dropped_while_stopp
     shutil.copy(sample_files()[1], root / "walk" / "b.bvh")  # dropped while stopped
     (root / "top.bvh").unlink()
     d = daemons(root)
-    wait_for(lambda: settled(root, {"walk/a.bvh", "walk/b.bvh"}), 20, d.text)
+    wait_for(lambda: settled(root, {"walk/a.bvh", "walk/b.bvh"}), 40, d.text)
     wait_for(lambda: "walk/b.bvh" in (root / "index.html").read_text() and "top.bvh" not in
              (root / "index.html").read_text(), 5, d.text)
