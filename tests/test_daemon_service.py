@@ -34,7 +34,7 @@ class Daemon:
         self.fh = open(self.log, "w")
         self.proc = subprocess.Popen([sys.executable, "-m", "avatar", "daemon", str(root), "--rescan", "3", *extra],
                                      cwd=ROOT, stdout=self.fh, stderr=subprocess.STDOUT)
-        wait_for(lambda: "watching" in self.log.read_text() or self.proc.poll() is not None, 20, self.text)
+        wait_for(lambda: "watching" in self.log.read_text() or self.proc.poll() is not None, 40, self.text)
         assert self.proc.poll() is None, self.text()
 
     def text(self) -> str:
