@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import engine  # noqa: E402
-from engine import blend, cleanup, contacts, database, features, motion_graph, quat, synthesis  # noqa: E402
+from engine import cleanup, contacts, database, features, motion_graph, quat, synthesis  # noqa: E402
 
 
 def warped(m, fps, speed):
