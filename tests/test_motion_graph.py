@@ -182,3 +182,24 @@ def test_contacts_alternate_on_a_walk(db):
     s = contacts.foot_skating(pos, c, feet, db.frame_time)
     speed = np.linalg.norm(np.diff(pos[:, feet[0][0]][:, [0, 2]], axis=0), axis=1) / db.frame_time
     assert s["mean_speed"] < 0.3 * speed.mean()  # metres: feet barely move while planted
+
+
+def test_distances_ignore_where_a_clip_walks_and_which_way_it_faces(db):
+    """Root position is left out, the root's heading removed; the optional root term
+    (root_weight > 0) is facing-invariant too, and so are the steering arrays."""
+    a, b = int(db.starts[0]), int(db.starts[1])
+    rot, root = db.rotations[a:b].copy(), db.root[a:b].copy()
+    turn = engine.quat.from_yaw(np.array(1.1))
+    rot2 = rot.copy()
+    rot2[:, 0] = engine.quat.mul(turn, rot[:, 0])
+    root2 = engine.quat.rotate(turn, root) + np.array([5.0, 0.0, -3.0])
+    st = np.array([0, b - a])
+    for rw in (0.0, 1.0):
+        f1 = features.frame_features(rot, root, st, db.frame_time, db.weights, 0.1, rw)
+        f2 = features.frame_features(rot2, root2, st, db.frame_time, db.weights, 0.1, rw)
+        assert np.allclose(f1, f2, atol=1e-5)
+    with_root = features.frame_features(rot, root + np.array([0.0, 0.3, 0.0]), st, db.frame_time, db.weights, 0.1, 1.0)
+    assert not np.allclose(with_root, features.frame_features(rot, root, st, db.frame_time, db.weights, 0.1, 1.0))
+    moved = database.dataclasses.replace(db, rotations=np.concatenate((rot2, db.rotations[b:])), root=np.concatenate((root2, db.root[b:])))
+    assert np.allclose(moved.root_velocity[a:b], db.root_velocity[a:b], atol=1e-9)
+    assert np.allclose(np.angle(np.exp(1j * (moved.facing[a:b] - db.facing[a:b]))), 1.1)
