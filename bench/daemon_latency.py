@@ -4,7 +4,8 @@ A real `avatar daemon` process (default settings: 0.3 s quiet period, 2 workers)
 temporary archive. Latency: a 2 MB clip (the sample archive's 01_01 jump, 2752 frames)
 is written into the archive (like `cp`); the clock runs from the file's close until its
 entry is final in the index *and* its name is in index.html. Each trial drops distinct
-content (a trailing newline more) so nothing is a duplicate. Throughput: 100 files
+content (a trailing newline more) so nothing is a duplicate; each drop waits for the
+previous one's thumbnail (background work at nice 10), i.e. one drop at a time. Throughput: 100 files
 (the sample clips, cycled, distinct content) dropped at once, until all are indexed and
 listed. Baseline, in this process: parse + convert (+ write the converted file) of the
 same file(s) with the engine directly, no daemon. Target: median latency <= 1 s.
@@ -13,6 +14,7 @@ same file(s) with the engine directly, no daemon. Target: median latency <= 1 s.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
 import statistics
@@ -73,6 +75,15 @@ def indexed(root: Path, names: set[str]) -> bool:
     return all(n in page for n in names)
 
 
+def settle_thumbnail(root: Path, sha: str) -> None:
+    """One drop at a time: let the previous drop's thumbnail (background work) finish first."""
+    try:
+        wait_until(lambda: (root / ".avatar" / "thumbs" / f"{sha}.png").is_file(), 15, 0.02)
+    except TimeoutError:
+        pass  # no renderer here
+    time.sleep(0.1)
+
+
 def drop(path: Path, data: bytes) -> float:
     with open(path, "wb") as fh:
         fh.write(data)
@@ -95,13 +106,14 @@ def main() -> int:
         # warm-up (starts the worker fork server), not counted
         t = drop(root / "drop" / "warmup.bvh", data + b"\n" * 99)
         wait_until(lambda: indexed(root, {"drop/warmup.bvh"}))
+        settle_thumbnail(root, hashlib.sha256(data + b"\n" * 99).hexdigest())
 
         latencies = []
         for k in range(TRIALS):
             name = f"drop/big_{k:02d}.bvh"
             t = drop(root / name, data + b"\n" * (k + 1))
             latencies.append(wait_until(lambda: indexed(root, {name})) - t)
-            time.sleep(0.1)
+            settle_thumbnail(root, hashlib.sha256(data + b"\n" * (k + 1)).hexdigest())
         latencies.sort()
         med = statistics.median(latencies)
         p90 = latencies[int(0.9 * (len(latencies) - 1))]

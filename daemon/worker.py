@@ -24,7 +24,7 @@ import time
 from dataclasses import dataclass, field
 
 THUMBNAIL_SIZE = (160, 120)
-_PRELOAD = ["engine", "engine.retarget", "daemon.worker"]
+_PRELOAD = ["engine", "engine.retarget", "daemon.worker", "daemon._warm"]
 
 
 @dataclass(frozen=True)
