@@ -1,10 +1,12 @@
 """avatar play IN.bvh [--graphics auto|sixel|kitty|halfblock] [--loop] [--stats FILE]
 
 Plays a file straight in the terminal, without the TUI. The main thread owns the
-renderer and renders the frame the clock says is due; a writer thread encodes and
-writes. Between them is a mailbox of one: if the terminal has not taken the last
-frame yet, the new one replaces the waiting one (dropped), so output never queues
-and the motion keeps its speed. q (or Ctrl-C) quits.
+renderer, and renders and encodes the frame the clock says is due; a writer thread
+only writes (os.write lets go of the GIL). Between them is a mailbox of one:
+while the writer is still busy with the last frame, the due frame is dropped without
+being rendered, so output never queues and the motion keeps its speed. Half-block
+frames are diffs against the previous frame, which is always written before the next
+is made. q (or Ctrl-C) quits.
 """
 
 from __future__ import annotations
@@ -32,12 +34,16 @@ def add_parser(sub) -> None:
 
 
 class FrameWriter:
-    """A thread that encodes and writes frames; `offer` never blocks and drops a stale one."""
+    """A thread that writes encoded frames; `offer` never blocks and replaces a stale one.
 
-    def __init__(self, fd: int, graphics: str, origin=(2, 1)):
-        self.fd, self.graphics, self.origin = fd, graphics, origin
+    Writing is all it does (os.write lets go of the GIL), so a slow terminal never holds
+    up the main thread's Python work on the next frame.
+    """
+
+    def __init__(self, fd: int):
+        self.fd = fd
         self._cond = threading.Condition()
-        self._slot = None
+        self._slot: bytes | None = None
         self._working = False
         self._stop = False
         self.shown = self.dropped = self.bytes = 0
@@ -47,21 +53,18 @@ class FrameWriter:
 
     @property
     def busy(self) -> bool:
-        """Still encoding or writing the last frame (or one is waiting)."""
+        """Still writing the last frame (or one is waiting)."""
         with self._cond:
             return self._working or self._slot is not None
 
-    def offer(self, image) -> None:
+    def offer(self, data: bytes) -> None:
         with self._cond:
             if self._slot is not None:
                 self.dropped += 1
-            self._slot = image
+            self._slot = data
             self._cond.notify()
 
     def _run(self) -> None:
-        from engine.render.terminal import encode
-
-        previous = None
         try:
             while True:
                 with self._cond:
@@ -69,14 +72,12 @@ class FrameWriter:
                         self._cond.wait()
                     if self._slot is None:
                         return
-                    image, self._slot = self._slot, None
+                    data, self._slot = self._slot, None
                     self._working = True
-                data = encode(image, self.graphics, self.origin, previous).encode()
                 view = memoryview(data)
                 while view:
                     n = os.write(self.fd, view)
                     view = view[n:]
-                previous = image if self.graphics == "halfblock" else None
                 with self._cond:
                     self._working = False
                     self.shown += 1
@@ -118,7 +119,7 @@ def run(args) -> int:
     from engine.render.camera import camera_from_spec
     from engine.render.frames import avatar_frames
     from engine.render.renderer import Renderer, RenderError, RenderJob
-    from engine.render.terminal import choose_graphics
+    from engine.render.terminal import choose_graphics, encode
 
     motion = engine.load_bvh(args.file)
     fr = avatar_frames(motion, args.metres_per_unit)
@@ -154,7 +155,8 @@ def run(args) -> int:
     os.write(out_fd, b"\x1b[?1049h\x1b[?25l\x1b[2J\x1b[H")
     title = f"avatar play: {printable(os.path.basename(args.file))}  {motion.num_frames} frames @ {motion.fps:.4g} fps  [{graphics}]  q quits"
     os.write(out_fd, title[: _terminal_cells(out_fd)[0]].encode())
-    writer = FrameWriter(out_fd, graphics, origin=(2, 1))
+    writer = FrameWriter(out_fd)
+    previous = None  # the last frame handed to the writer; it is written before the next is made
     # warm up before the clock starts: the first frame compiles shaders and uploads meshes
     renderer.render(RenderJob(fr.skeleton, fr.points[0], cam, size, floor=fr.floor))
     rendered = late = busy = 0
@@ -176,7 +178,8 @@ def run(args) -> int:
             else:
                 image = renderer.render(RenderJob(fr.skeleton, fr.points[index], cam, size, floor=fr.floor, tag=index))
                 rendered += 1
-                writer.offer(image)
+                writer.offer(encode(image, graphics, (2, 1), previous).encode())
+                previous = image if graphics == "halfblock" else None
             if writer.error is not None:
                 raise writer.error
             key = _key_pressed(in_fd)
