@@ -239,20 +239,20 @@ def test_render_thread_drops_stale_jobs_and_keeps_the_newest(known):
 
     service = render_service()
     seen = []
-    for i in range(30):
+    for i in range(200):
         service.submit(RenderJob(known.skeleton, known.points[i % 2], size=(64, 48), tag=i), on_frame=lambda img, job: seen.append(job.tag))
     # a blocking render is served after at most the one pending job
     service.render(RenderJob(known.skeleton, known.points[0], size=(64, 48)))
     import time
 
     for _ in range(200):
-        if service.latest() is not None and service.latest()[1].tag == 29:
+        if service.latest() is not None and service.latest()[1].tag == 199:
             break
         time.sleep(0.01)
-    assert service.latest()[1].tag == 29
-    assert seen == sorted(seen) and seen[-1] == 29
-    assert len(seen) < 30  # stale ones were dropped, not queued
-    assert service.stats["dropped"] >= 30 - len(seen)
+    assert service.latest()[1].tag == 199
+    assert seen == sorted(seen) and seen[-1] == 199
+    assert len(seen) < 200  # stale ones were dropped, not queued
+    assert service.stats["dropped"] >= 200 - len(seen)
 
 
 def test_thumbnail_is_a_png_of_a_moving_frame(service, tmp_path):
