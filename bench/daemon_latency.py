@@ -63,6 +63,9 @@ def indexed(root: Path, names: set[str]) -> bool:
     except archive.ArchiveError:
         return False
     try:
+        counts = archive.status_counts(conn)  # cheap first: the poll must not load the machine
+        if sum(counts.values()) - counts["pending"] < len(names):
+            return False
         es = {e.path: e.status for e in archive.list_entries(conn)}
     finally:
         conn.close()
@@ -130,10 +133,11 @@ def main() -> int:
         t0 = time.perf_counter()
         for name, d, _ in many:
             drop(root / name, d)
-        t1 = wait_until(lambda: indexed(root, {n for n, _, _ in many}), 300, 0.02)
+        t1 = wait_until(lambda: indexed(root, {n for n, _, _ in many}), 300, 0.05)
         took = t1 - t0
         thumbs_dir = root / ".avatar" / "thumbs"
-        want = MANY + TRIALS + 1  # every drop is distinct content
+        want = len({hashlib.sha256(d).hexdigest() for _, d, _ in many}
+                   | {hashlib.sha256(data + b"\n" * (k + 1)).hexdigest() for k in range(TRIALS)} | {"warm-up"})
         try:
             t2 = wait_until(lambda: len(list(thumbs_dir.glob("*.png"))) >= want, 60, 0.1)
             thumbs = f"all {want} thumbnails rendered {t2 - t0:.1f} s after the drop (renderer at nice 10)"
@@ -143,6 +147,7 @@ def main() -> int:
         proc.terminate()
         proc.wait(30)
         log.close()
+        misses = [ln for ln in (tmp / "daemon.log").read_text().splitlines() if "no thumbnail" in ln]
         shutil.rmtree(tmp, ignore_errors=True)
 
     report_latency(data, baseline, latencies, med, p90)
@@ -150,6 +155,8 @@ def main() -> int:
           f"{MANY / took:.1f} files/s, {total_bytes / 1e6 / took:.1f} MB/s")
     print(f"  in-process serial baseline for the same files: {serial:.2f} s -> daemon/baseline = {took / serial:.2f}")
     print(f"  {thumbs}")
+    for ln in misses[:5]:
+        print(f"    {ln}")
     print(f"machine load average at the end: {os.getloadavg()[0]:.1f} (2 cores)")
     return 0
 

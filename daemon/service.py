@@ -291,6 +291,8 @@ class Service:
         failures = 0
         while True:
             entry = self.thumb_jobs.get()
+            while self.in_flight or not self.jobs.empty():  # ingests first: thumbnails use idle time
+                time.sleep(0.05)
             try:
                 cur = archive.get_entry(conn, entry.path_bytes)
                 if cur is None or cur.status != "ok" or cur.sha256 != entry.sha256:
