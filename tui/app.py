@@ -20,9 +20,8 @@ from .clock import Clock, real_clock
 from .messages import ClipAction, PlayItem
 from .render_thread import RenderThread
 
-# The screen registry: name -> "module:Class" (imported when first shown). The
-# Steering screen (issue 9) is tui/screens/steering.py; a registered module that is not
-# there yet makes its key say "not built yet" instead of failing.
+# The screen registry: name -> "module:Class" (imported when first shown). A
+# registered module that fails to import makes its key say so instead of failing.
 SCREENS_BY_NAME: dict[str, str] = {
     "archive": "tui.screens.archive:ArchiveScreen",
     "databases": "tui.screens.databases:DatabasesScreen",

@@ -22,7 +22,7 @@ dialogs and this help.
 | `d` | Databases: create, load, save, add clips, settings, statistics |
 | `p` | Player |
 | `s` | Synthesis: random walks and choice mode |
-| `g` | Steering (when built) |
+| `g` | Steering: arrow keys steer the avatar live; lay a path and walk it |
 | `?` | this help |
 | `q` | quit |
 
@@ -46,6 +46,9 @@ dialogs and this help.
 | `shift+arrows` | pan |
 | `c` | camera tracking on / off |
 | `r` | reset the camera |
+
+## Steering
+`← →` turn left / right, `↑ ↓` faster / slower, `space` stop, `r` reset. `m` path mode: arrows move the cursor on the top-down map, `enter` (or a mouse click) drops a point, `backspace` undoes one, `c` clears, `f` walks the path, `esc` back to steering; `+` `-` zoom the map.
 
 ## Synthesis
 `n` new random walk (seed shown; `e` to set it), `m` choice mode on / off, `1`–`9` take that upcoming transition, `w` save the motion as BVH.
