@@ -18,29 +18,35 @@ frame). Each `step()` plays one database frame:
    (Holden's adjustment and clamping), so steering is exact even where the
    database holds few turns.
 
-Angles are radians inside, heading = atan2(forward_x, forward_z).
+Angles are radians inside, heading = atan2(forward_x, forward_z). The springs, the
+path goal and the query are free functions in engine/controller_goal.py; scripted runs
+(`avatar synth --steer / --follow`) are engine/controller_runs.py. Every name stays
+importable from here.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from . import blend, quat
-from .matching import (
-    TRAJECTORY_TIMES,
-    MatchingDatabase,
-    frame_cost,
-    matching_search,
-    rotate_ground,
-    trajectory_query,
-    wrap_angle,
+from .controller_goal import (
+    LN2,
+    desired_velocity,
+    frame_ground_speed,
+    halflife_to_damping,
+    path_goal,
+    predicted_trajectory,
+    spring_angle_step,
+    spring_velocity_step,
+    start_frame_for,
+    steering_query,
 )
-from .motion import Motion
-from .paths import Path, path_heading_at, path_point_at, path_project_near
-
-LN2 = float(np.log(2.0))
+# the scripted runs (--steer / --follow) live in engine/controller_runs.py; importable from here too
+from .controller_runs import SteeringRun, _record, follow_run, parse_steer_schedule, scripted_run, steer_run  # noqa: F401
+from .matching import MatchingDatabase, frame_cost, matching_search, rotate_ground, wrap_angle
+from .paths import Path, path_project_near
 
 
 @dataclass(frozen=True)
@@ -76,32 +82,6 @@ class ControllerState:
     jumped: bool
     path_progress: float | None
     path_done: bool
-
-
-def halflife_to_damping(halflife: float) -> float:
-    return 4.0 * LN2 / max(halflife, 1e-5)
-
-
-def spring_velocity_step(pos, vel, acc, desired_vel, halflife: float, dt: float):
-    """Holden's spring character controller: exact update of position, velocity and
-    acceleration towards a desired velocity (dt may be an array of times, e.g. (3, 1))."""
-    y = halflife_to_damping(halflife) / 2.0
-    j0 = vel - desired_vel
-    j1 = acc + j0 * y
-    e = np.exp(-y * dt)
-    new_pos = e * (((-j1) / (y * y)) + ((-j0 - j1 * dt) / y)) + (j1 / (y * y)) + j0 / y + desired_vel * dt + pos
-    new_vel = e * (j0 + j1 * dt) + desired_vel
-    new_acc = e * (acc - j1 * y * dt)
-    return new_pos, new_vel, new_acc
-
-
-def spring_angle_step(angle: float, angvel: float, goal: float, halflife: float, dt: float) -> tuple[float, float]:
-    """Critically damped spring of an angle towards `goal` (the short way round)."""
-    y = halflife_to_damping(halflife) / 2.0
-    j0 = float(wrap_angle(angle - goal))
-    j1 = angvel + j0 * y
-    e = np.exp(-y * dt)
-    return goal + e * (j0 + j1 * dt), e * (angvel - j1 * y * dt)
 
 
 def blend_track(db: MatchingDatabase) -> blend.RootTrack:
@@ -238,71 +218,40 @@ class SteeringController:
     # ---- the query ---------------------------------------------------------------
     def predicted_trajectory(self) -> tuple[np.ndarray, np.ndarray]:
         """World (3, 2) positions and (3,) headings the simulation point will have at TRAJECTORY_TIMES."""
-        s = self.settings
-        if self.path is not None and not self.path_done:
-            speed = self.desired_speed
-            ss = self.path_progress + speed * np.asarray(TRAJECTORY_TIMES)
-            pts = path_point_at(self.path, ss)
-            # the path's points, but starting from where the simulation point is now
-            lead = self.sim_position - path_point_at(self.path, self.path_progress)
-            fade = 1.0 - np.asarray(TRAJECTORY_TIMES)[:, None]
-            return pts + lead * fade, path_heading_at(self.path, ss)
-        # the springs' exact solutions, evaluated at the three times at once (the goal is held)
-        t = np.asarray(TRAJECTORY_TIMES)
-        pos, _, _ = spring_velocity_step(self.sim_position, self.sim_velocity, self.sim_acceleration,
-                                         self._desired_velocity(), s.simulation_halflife, t[:, None])
-        ang, _ = spring_angle_step(self.sim_heading, self.sim_angular_velocity, self.desired_heading, s.turn_halflife, t)
-        return pos, ang
+        return predicted_trajectory(
+            self.settings, self.sim_position, self.sim_velocity, self.sim_acceleration, self.sim_heading,
+            self.sim_angular_velocity, self.desired_heading, self.desired_speed,
+            path=self.path if not self.path_done else None, path_progress=self.path_progress,
+        )
 
     def query(self) -> np.ndarray:
         """The normalised query for the current state."""
-        db = self.db
         pos, hdg = self.predicted_trajectory()
-        local_pos = rotate_ground(pos - self.position, -self.heading)
-        local_hdg = wrap_angle(hdg - self.heading)
-        raw = db.denormalise(db.features[self.frame])
-        return db.normalise(trajectory_query(raw, local_pos, local_hdg))
+        return steering_query(self.db, self.frame, self.position, self.heading, pos, hdg)
 
     # ---- internals ------------------------------------------------------------------
     def _start_frame_for(self, speed: float, rng) -> int:
         """A searchable frame walking forward near `speed`, picked with the seed."""
-        db = self.db
-        q = trajectory_query(
-            db.denormalise(db.features[db.tree_rows[0]]),
-            np.array([[0.0, speed * t] for t in TRAJECTORY_TIMES]),
-            np.zeros(3),
-        )
-        qn = db.normalise(q)
-        _, idx = db.tree.query(qn.astype(np.float32), k=min(8, len(db.tree_rows)))
-        idx = np.atleast_1d(idx)
-        return int(db.tree_rows[idx[rng.integers(len(idx))]])
+        return start_frame_for(self.db, speed, rng)
 
     def _frame_speed(self, frame: int) -> float:
-        db = self.db
-        a = frame if frame + 1 < db.range_stop_of(frame) else frame - 1
-        return float(np.linalg.norm(db.ground[a + 1] - db.ground[a]) * db.fps)
+        return frame_ground_speed(self.db, frame)
 
     def _desired_velocity(self) -> np.ndarray:
-        h = self.desired_heading
-        return self.desired_speed * np.array([np.sin(h), np.cos(h)])
+        return desired_velocity(self.desired_heading, self.desired_speed)
 
     def _update_path_goal(self) -> None:
         if self.path is None or self.path_done:
             return
-        path, s = self.path, self.settings
-        window = max(2.0, 4.0 * self.desired_speed * self.dt * s.search_interval + 1.0)
-        # progress follows the simulation point (the character is kept near it)
-        self.path_progress = max(self.path_progress, path_project_near(path, self.sim_position, self.path_progress, window)[0])
-        if self.path_progress >= path.length - 0.05:
+        self.path_progress, done, heading = path_goal(
+            self.path, self.settings, self.sim_position, self.path_progress, self.desired_speed, self.dt
+        )
+        if done:
             self.path_done = True
             self.desired_speed = 0.0
             self.force_search = True
-            return
-        ahead = max(0.6, s.lookahead * self.desired_speed)
-        target = path_point_at(path, min(self.path_progress + ahead, path.length))
-        d = target - self.sim_position
-        if np.linalg.norm(d) > 1e-6:
-            self.desired_heading = float(np.arctan2(d[0], d[1]))
+        elif heading is not None:
+            self.desired_heading = heading
 
     def _update_simulation(self, dt: float) -> None:
         s = self.settings
@@ -388,124 +337,6 @@ class SteeringController:
         xz = self.position + rotate_ground(sway, self.heading)
         root = np.array([xz[0], float(height), xz[1]]) / db.unit
         return rot, root
-
-
-@dataclass(frozen=True)
-class SteeringRun:
-    """A recorded controller run: the motion plus per-frame state for checks and plots."""
-
-    motion: Motion
-    positions: np.ndarray  # (F, 2) character ground positions (m)
-    headings: np.ndarray  # (F,) character facing
-    desired_headings: np.ndarray  # (F,)
-    frames: np.ndarray  # (F,) database frame played
-    jumps: int
-    searches: int
-    path_progress: np.ndarray | None = field(default=None)
-
-
-def parse_steer_schedule(text: str) -> list[tuple[float, float]]:
-    """'0:0,4:90,8:-90' -> [(0.0, 0.0), (4.0, pi/2), (8.0, -pi/2)]: from T seconds hold H degrees."""
-    out = []
-    for part in text.split(","):
-        part = part.strip()
-        if not part:
-            continue
-        try:
-            t, h = part.split(":")
-            out.append((float(t), float(np.radians(float(h)))))
-        except ValueError:
-            raise ValueError(f"--steer wants T:H pairs (seconds:degrees) separated by commas, got {part!r}") from None
-    if not out:
-        raise ValueError("--steer needs at least one T:H pair")
-    return sorted(out)
-
-
-def _record(ctrl: SteeringController, frames: int, on_frame=None) -> SteeringRun:
-    db = ctrl.db
-    J = db.rotations.shape[1]
-    rots = np.empty((frames, J, 4))
-    roots = np.empty((frames, 3))
-    pos = np.empty((frames, 2))
-    hdg = np.empty(frames)
-    des = np.empty(frames)
-    fr = np.empty(frames, dtype=np.int64)
-    prog = np.full(frames, np.nan)
-    for i in range(frames):
-        if on_frame is not None:
-            on_frame(i, ctrl)
-        rots[i], roots[i] = ctrl.step()
-        pos[i], hdg[i], des[i], fr[i] = ctrl.position, ctrl.heading, ctrl.desired_heading, ctrl.frame
-        if ctrl.path is not None:
-            prog[i] = ctrl.path_progress
-    motion = db.template.replace(rotations=quat.unroll(rots, axis=0), root=roots, frame_time=1.0 / db.fps, warnings=())
-    return SteeringRun(motion, pos, hdg, des, fr, ctrl.num_jumps, ctrl.num_searches, prog if ctrl.path is not None else None)
-
-
-def steer_run(db: MatchingDatabase, schedule: list[tuple[float, float]], frames: int, *, speed: float = 1.2, seed: int = 0, settings: ControllerSettings | None = None) -> SteeringRun:
-    """Play `frames` frames holding each (time s, heading rad) of `schedule` from its time on."""
-    first = schedule[0][1] if schedule and schedule[0][0] <= 0.0 else 0.0
-    ctrl = SteeringController(db, settings, heading=first, speed=speed, seed=seed)
-    times = [t for t, _ in schedule]
-
-    def on_frame(i, c):
-        t = i / db.fps
-        k = int(np.searchsorted(times, t + 1e-9, side="right")) - 1
-        if k >= 0 and abs(wrap_angle(schedule[k][1] - c.desired_heading)) > 1e-9:
-            c.steer(heading=schedule[k][1])
-
-    return _record(ctrl, frames, on_frame)
-
-
-def follow_run(db: MatchingDatabase, path: Path, frames: int, *, speed: float = 1.2, seed: int = 0, settings: ControllerSettings | None = None) -> SteeringRun:
-    """Play `frames` frames walking `path` from its first point, facing along it."""
-    start = path.points[0]
-    heading = float(path_heading_at(path, 0.0))
-    ctrl = SteeringController(db, settings, position=start, heading=heading, speed=speed, seed=seed)
-    ctrl.follow(path)
-    return _record(ctrl, frames)
-
-
-def scripted_run(source, *, steer: str | None = None, follow=None, frames: int, seed: int = 0, speed: float = 1.2) -> tuple[SteeringRun, list[str]]:
-    """What `avatar synth DB --steer ... | --follow PATH.json` runs: `source` is a motion
-    database (engine.database.Database), a MatchingDatabase or [(name, Motion)]; `follow` a
-    Path, a list of [x, z] points or a JSON file name. Returns the run and report lines."""
-    from .matching import matching_database_for
-    from .paths import load_path, path_deviation, path_from_points
-
-    if (steer is None) == (follow is None):
-        raise ValueError("give exactly one of steer and follow")
-    if frames < 1:
-        raise ValueError("frames must be at least 1")
-    db = matching_database_for(source)
-    lines = [f"steering database: {db.num_frames} frames, {len(db.range_starts)} clips (with mirrors), {db.fps:g} fps"]
-    if steer is not None:
-        schedule = parse_steer_schedule(steer)
-        run = steer_run(db, schedule, frames, speed=speed, seed=seed)
-        from .matching import MatchingJoints, facing_heading
-
-        measured = facing_heading(run.motion.positions(), MatchingJoints.of(run.motion.names))  # of the output itself
-        for k, (t, h) in enumerate(schedule):
-            end = schedule[k + 1][0] if k + 1 < len(schedule) else frames / db.fps
-            f = min(int(round((end - 0.5) * db.fps)), frames - 1)
-            if f >= 0 and end > t:
-                got = float(np.degrees(wrap_angle(measured[f])))
-                lines.append(f"hold {np.degrees(h):.0f} deg from {t:g} s: heading {got:.1f} deg at {f / db.fps:.2f} s")
-    else:
-        path = follow
-        if isinstance(path, (str, bytes)) or hasattr(path, "__fspath__"):
-            path = load_path(path)
-        elif not isinstance(path, Path):
-            path = path_from_points(path)
-        run = follow_run(db, path, frames, speed=speed, seed=seed)
-        prog = run.path_progress
-        done = np.flatnonzero(np.nan_to_num(prog) >= path.length - 0.05)
-        upto = int(done[0]) + 1 if len(done) else frames
-        d = path_deviation(path, run.positions[:upto], float(np.nan_to_num(prog)[upto - 1]))
-        lines.append(f"path {path.length:.2f} m: covered {100 * d.final_progress:.0f}% in {upto / db.fps:.2f} s; "
-                     f"distance from the path mean {d.mean:.3f} m, max {d.max:.3f} m")
-    lines.append(f"{run.jumps} jumps in {run.searches} searches over {frames} frames")
-    return run, lines
 
 
 __all__ = [
