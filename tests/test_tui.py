@@ -15,6 +15,7 @@ from conftest import ROOT, SAMPLE_ARCHIVE
 from tui.app import AvatarApp
 from tui.clock import ManualClock
 from tui.screenshot import screen_text
+from pilot_support import until
 
 BROKEN = "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n"
 
@@ -41,12 +42,6 @@ def new_app(root, **kw):
     return AvatarApp(root, start_daemon=False, default_database=False, renderer="sketch", **kw)
 
 
-async def until(pilot, predicate, seconds=10.0):
-    for _ in range(int(seconds / 0.05)):
-        if predicate():
-            return True
-        await pilot.pause(0.05)
-    return predicate()
 
 
 def test_archive_lists_clips_by_category_shows_errors_and_sees_a_dropped_file(tmp_path, indexed_archive):

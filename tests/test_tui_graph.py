@@ -16,6 +16,7 @@ from tui.app import AvatarApp
 from tui.clock import ManualClock
 from tui.screenshot import screen_text
 from tui.settings_model import defaults, parse_settings
+from pilot_support import until
 
 CLIPS = [("walk", "walk_02_01.bvh"), ("walk", "walk_05_01.bvh"), ("run", "run_jog_02_03.bvh")]
 
@@ -38,12 +39,6 @@ def new_app(root, clock=None):
     return AvatarApp(root, clock=clock or ManualClock(), start_daemon=False, renderer="sketch")
 
 
-async def until(pilot, predicate, seconds=15.0):
-    for _ in range(int(seconds / 0.05)):
-        if predicate():
-            return True
-        await pilot.pause(0.05)
-    return predicate()
 
 
 def test_databases_screen_loads_the_default_builds_with_progress_and_cancels(archive_with_default_db, tmp_path):
@@ -55,7 +50,7 @@ def test_databases_screen_loads_the_default_builds_with_progress_and_cancels(arc
         async with app.run_test(size=(120, 36)) as pilot:
             await pilot.press("d")
             seen = app.session.history
-            assert await until(pilot, lambda: app.session.database is not None)
+            assert await until(pilot, seconds=15.0, predicate=lambda: app.session.database is not None)
             await pilot.pause(0.1)
             text = screen_text(app)
             assert "default.avdb" in text and "transitions after scc" in text and "strongly connected" in text
@@ -65,7 +60,7 @@ def test_databases_screen_loads_the_default_builds_with_progress_and_cancels(arc
             await pilot.press("e")
             app.screen.query_one("#field-blend_window").value = "6"
             await pilot.press("ctrl+s")
-            assert await until(pilot, lambda: app.session.database is not old and not app.session.busy)
+            assert await until(pilot, seconds=15.0, predicate=lambda: app.session.database is not old and not app.session.busy)
             seen = app.session.history
             assert app.session.database.settings.blend_time == pytest.approx(6 / 30)
             fractions = [m.fraction for m in seen if m.job == "rebuild" and not m.done]
@@ -75,7 +70,7 @@ def test_databases_screen_loads_the_default_builds_with_progress_and_cancels(arc
             current = app.session.database
             app.session.rebuild(app.session.settings)
             app.screen.action_cancel()  # what Esc does; called in the same tick, before the job can end
-            assert await until(pilot, lambda: not app.session.busy)
+            assert await until(pilot, seconds=15.0, predicate=lambda: not app.session.busy)
             await pilot.pause(0.1)
             seen = app.session.history
             assert any(m.done and m.error == "cancelled" for m in seen)
@@ -83,9 +78,9 @@ def test_databases_screen_loads_the_default_builds_with_progress_and_cancels(arc
             # save under a new name and load it back
             out = tmp_path / "copy.avdb"
             app.session.save(out)
-            assert await until(pilot, lambda: out.is_file() and not app.session.busy)
+            assert await until(pilot, seconds=15.0, predicate=lambda: out.is_file() and not app.session.busy)
             app.session.load(out)
-            assert await until(pilot, lambda: app.session.path == out and not app.session.busy)
+            assert await until(pilot, seconds=15.0, predicate=lambda: app.session.path == out and not app.session.busy)
             assert app.session.database.num_frames == current.num_frames
 
     asyncio.run(run())
@@ -97,14 +92,14 @@ def test_synthesis_random_walk_is_seeded_and_choice_mode_takes_a_transition(arch
     async def run():
         app = new_app(archive_with_default_db, clock)
         async with app.run_test(size=(120, 40)) as pilot:
-            assert await until(pilot, lambda: app.session.database is not None)
+            assert await until(pilot, seconds=15.0, predicate=lambda: app.session.database is not None)
             await pilot.press("s")
             screen = app.screen
-            assert await until(pilot, lambda: screen.item is not None)
+            assert await until(pilot, seconds=15.0, predicate=lambda: screen.item is not None)
             assert f"seed {screen.seed}" in screen_text(app)
             first = screen.item.motion
             screen.action_randomize(screen.seed)  # the same seed: the same motion
-            assert await until(pilot, lambda: screen.item.motion is not first)
+            assert await until(pilot, seconds=15.0, predicate=lambda: screen.item.motion is not first)
             assert np.allclose(screen.item.motion.rotations, first.rotations)
             assert len(screen.item.segments) > 1  # it does jump
             # choice mode: top-k choices with a probability and a root-path preview each
@@ -124,13 +119,13 @@ def test_synthesis_random_walk_is_seeded_and_choice_mode_takes_a_transition(arch
             for _ in range(12):
                 clock.advance(0.5)
                 await pilot.pause(0.05)
-            assert await until(pilot, lambda: screen.item.motion.num_frames > n)
+            assert await until(pilot, seconds=15.0, predicate=lambda: screen.item.motion.num_frames > n)
             # save as BVH through the dialog
             out = tmp_path / "synth.bvh"
             await pilot.press("w")
             app.screen.query_one("#answer").value = str(out)
             await pilot.press("enter")
-            assert await until(pilot, lambda: out.is_file())
+            assert await until(pilot, seconds=15.0, predicate=lambda: out.is_file())
             assert engine.load_bvh(out).num_frames == len(screen.live.frames)
 
     asyncio.run(run())
@@ -157,15 +152,15 @@ def test_player_shows_each_transition_as_it_happens(archive_with_default_db):
     async def run():
         app = new_app(archive_with_default_db, clock)
         async with app.run_test(size=(120, 36)) as pilot:
-            assert await until(pilot, lambda: app.session.database is not None)
+            assert await until(pilot, seconds=15.0, predicate=lambda: app.session.database is not None)
             item = graph.random_walk(app.session.database, 7, 20.0)
             app.play(item)
-            assert await until(pilot, lambda: type(app.screen).__name__ == "PlayerScreen" and app.screen.query("PlayerView"))
+            assert await until(pilot, seconds=15.0, predicate=lambda: type(app.screen).__name__ == "PlayerScreen" and app.screen.query("PlayerView"))
             screen = app.screen
             second = item.segments[1]
             fps = item.motion.fps
             clock.advance((second.start + 1) / fps)
-            assert await until(pilot, lambda: screen.view.frame >= second.start)
+            assert await until(pilot, seconds=15.0, predicate=lambda: screen.view.frame >= second.start)
             await pilot.pause(0.1)
             assert screen.transitions_seen >= 1
             text = screen_text(app)

@@ -17,6 +17,7 @@ from conftest import ROOT, SAMPLE_ARCHIVE
 from tui.app import AvatarApp
 from tui.clock import ManualClock
 from tui.screenshot import screen_text
+from pilot_support import until
 
 SNAPSHOTS = ROOT / "tests" / "snapshots"
 SIZE = (110, 30)
@@ -59,12 +60,6 @@ async def settled(pilot, app) -> str:
     return last
 
 
-async def until(pilot, predicate, seconds=10.0):
-    for _ in range(int(seconds / 0.05)):
-        if predicate():
-            return True
-        await pilot.pause(0.05)
-    return predicate()
 
 
 def test_snapshots_of_archive_player_settings_and_help(archive, monkeypatch):
