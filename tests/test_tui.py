@@ -57,14 +57,14 @@ def test_archive_lists_clips_by_category_shows_errors_and_sees_a_dropped_file(tm
             assert [r.category for r in app.entries] == ["bad", "run", "walk"]
             broken = next(r for r in app.entries if r.category == "bad")
             assert broken.status == "error" and "brace" in broken.error
+            # the first row is selected: its error shows (once the detail pane has caught up)
+            assert await until(pilot, lambda: "error" in screen_text(app) and "brace" in screen_text(app))
             text = screen_text(app)
             assert "walk_02_01" in text and "run_09_01" in text
-            assert "error" in text and "brace" in text  # the first row is selected: its error shows
             # a file dropped into the folder appears without a restart; its name is data, not markup
             shutil.copy(SAMPLE_ARCHIVE / "walk" / "walk_02_02.bvh", root / "walk" / "[red]dropped.bvh")
             assert await until(pilot, lambda: any("dropped" in r.path for r in app.entries))
-            await pilot.pause(0.1)
-            assert "[red]dropped" in screen_text(app)
+            assert await until(pilot, lambda: "[red]dropped" in screen_text(app))
 
     asyncio.run(run())
 
