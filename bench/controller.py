@@ -33,7 +33,7 @@ TARGET = 50_000
 
 
 def load(groups=None, step=1):
-    paths = sorted((ROOT / "archive").rglob("*.bvh"))
+    paths = sorted(p for p in (ROOT / "archive").rglob("*.bvh") if ".avatar" not in p.parts)  # originals only
     if groups:
         paths = [p for p in paths if p.parent.name in groups]
     clips = []

@@ -42,7 +42,7 @@ def warped(m, fps, speed):
 
 def corpus(frames: int, fps: float = 30.0):
     clips = []
-    for p in sorted((ROOT / "archive").rglob("*.bvh")):
+    for p in sorted(p for p in (ROOT / "archive").rglob("*.bvh") if ".avatar" not in p.parts):  # originals only
         m = engine.load_bvh(p)
         c = cleanup.clean_clip(m.rotations)
         a, b = max(c.segments, key=lambda s: s[1] - s[0])

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import SAMPLE_ARCHIVE
+from conftest import SAMPLE_ARCHIVE, sample_files
 
 import engine
 from engine import contacts, database, features, motion_graph
@@ -157,7 +157,7 @@ def test_features_give_the_chordal_distance():
 def test_cleanup_finds_the_t_pose_and_flipping_thumbs():
     from engine import cleanup
 
-    for p in sorted(SAMPLE_ARCHIVE.rglob("*.bvh"))[:8]:
+    for p in sample_files()[:8]:
         m = engine.load_bvh(p)
         c = cleanup.clean_clip(m.rotations)
         assert c.outlier_frames[:1] == (0,), p.name  # CMU's synthetic T-pose
