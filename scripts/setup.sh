@@ -8,8 +8,8 @@ mode=${1:-run}
 VENV=${VENV:-.venv}
 PYTHON=${PYTHON:-python3}
 
-debs=(libegl1 libgl1 libegl-mesa0 libgles2 libgbm1)
-[[ $mode == test ]] && debs+=(imagemagick tmux blender)
+debs=(libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri libgles2 libgbm1)
+[[ $mode == test ]] && debs+=(libosmesa6 imagemagick tmux blender)
 
 missing=()
 for d in "${debs[@]}"; do
