@@ -34,8 +34,12 @@ stamp=$VENV/.avatar-installed-$mode
 want=$(sha256sum pyproject.toml | cut -c1-16)
 if [[ ! -f $stamp || $(cat "$stamp") != "$want" ]]; then
   echo "setup: installing avatar into $VENV"
-  "$VENV/bin/python" -m pip install -q --upgrade pip >/dev/null
+  log=$VENV/pip-install.log
   if [[ $mode == test ]]; then extra="[test,bench]"; else extra=""; fi
-  "$VENV/bin/python" -m pip install -q -e ".$extra"
+  if ! { "$VENV/bin/python" -m pip install -q --upgrade pip && "$VENV/bin/python" -m pip install -q -e ".$extra"; } >"$log" 2>&1; then
+    cat "$log" >&2
+    echo "setup: pip install failed (log: $log)" >&2
+    exit 1
+  fi
   echo "$want" > "$stamp"
 fi
