@@ -21,7 +21,9 @@ tilt; the root height carries an additive offset the same way.
 Feet (optional, `Feet`). While an offset fades, a foot planted in both the previous and the
 current database frame would slide (the legs' offset changes under a root that follows the
 new clip). The root's ground position absorbs it: it moves by minus the planted feet's mean
-horizontal displacement, so they stay put. Outside blends nothing is changed.
+horizontal displacement, so they stay put. Outside blends nothing is changed. `render` does it
+for a whole path; `foot_hold_step` one frame at a time (synthesis's Walker, the steering
+controller, which also holds the feet through its heading and position corrections).
 """
 
 from __future__ import annotations
@@ -224,6 +226,18 @@ def foot_lock_steps(feet: Feet, points: np.ndarray, frames: np.ndarray, prev_fra
     d = points[..., 1, :, :] - points[..., 0, :, :]
     k = both.sum(axis=-1, keepdims=True)
     return -np.where(k > 0, (d * both[..., None]).sum(axis=-2) / np.maximum(k, 1), 0.0)
+
+
+def foot_hold_step(feet: Feet, prev_points: np.ndarray, q: np.ndarray, root: np.ndarray, frame: int, prev_frame: int) -> tuple[np.ndarray, np.ndarray]:
+    """One output frame of foot locking, for players that go frame by frame (synthesis's
+    Walker, the steering controller): the root's ground correction (2,) that keeps the feet
+    planted at both `prev_frame` and `frame` (database frames) where they were in the previous
+    output frame (`prev_points` (feet, 2), foot_points of what was shown), and this frame's
+    foot points with the correction applied (the next call's `prev_points`). q (J, 4) local
+    rotations with joint 0 world, root (3,): the uncorrected output frame."""
+    now = foot_points(feet, q, root)
+    corr = foot_lock_steps(feet, np.stack((prev_points, now))[None], np.array([frame]), np.array([prev_frame]))[0]
+    return corr, now + corr
 
 
 def render(rotations: np.ndarray, track: RootTrack, path: np.ndarray, blend_frames: int, position=None, facing=None, feet: Feet | None = None):

@@ -17,6 +17,9 @@ frame). Each `step()` plays one database frame:
    own root motion, then are pulled a bounded amount towards the simulation point
    (Holden's adjustment and clamping), so steering is exact even where the
    database holds few turns.
+5. While a blend fades or a correction acted, feet planted in the clips are held
+   where they were (engine.blend.foot_hold_step, synthesis's foot hold): the
+   character's position absorbs the slide, the max_lag bound applied again after it.
 
 Angles are radians inside, heading = atan2(forward_x, forward_z). The springs, the
 path goal and the query are free functions in engine/controller_goal.py; scripted runs
@@ -33,6 +36,7 @@ import numpy as np
 from . import blend, quat
 from .controller_goal import (
     LN2,
+    controller_feet,
     desired_velocity,
     frame_ground_speed,
     halflife_to_damping,
@@ -65,6 +69,7 @@ class ControllerSettings:
     lookahead: float = 1.0  # s of walking ahead on a path for the pursued point (at least 0.6 m)
     speed_min: float = 0.0
     speed_max: float = 4.0
+    foot_lock: bool = True  # hold planted feet through blends and corrections (engine.blend.foot_hold_step)
 
 
 @dataclass(frozen=True)
@@ -145,6 +150,11 @@ class SteeringController:
         self._last_searched = False
         self._last_jumped = False
         self._last_step = 0.0
+        self._feet = controller_feet(db) if self.settings.foot_lock else None
+        self._feet_points = None  # the feet of the frame shown last, once computed (foot locking)
+        self._shown_frame = self.frame
+        self._corrected = False
+        self._last_pose = None
 
     # ---- goals ------------------------------------------------------------------
     def steer(self, heading: float | None = None, speed: float | None = None) -> None:
@@ -196,7 +206,7 @@ class SteeringController:
             self._since_jump = min(self._since_jump + 1, 10**6)
         self.frame = nxt
         self._adjust_towards_simulation(dt)
-        pose = self._pose()
+        pose = self._hold_feet(self._pose())
         self._last_searched, self._last_jumped = searched, jumped
         return pose
 
@@ -315,13 +325,46 @@ class SteeringController:
         if n > limit:
             move *= limit / n
         self.position = self.position + move
-        d = self.sim_position - self.position
-        n = np.linalg.norm(d)
-        if n > s.max_lag:
-            self.position = self.sim_position - d * (s.max_lag / n)
+        self._clamp_lag()
         self.distance_from_adjustment += float(np.linalg.norm(self.position - before))
+        self._corrected = float(turn) != 0.0 or bool(np.any(self.position != before))
         if self.path is None and not s.adjust_position_when_steering:
             self.sim_position = self.position.copy()
+
+    def _clamp_lag(self) -> np.ndarray:
+        """Never farther than max_lag from the simulation point: the ground move (2,) it took."""
+        d = self.sim_position - self.position
+        n = np.linalg.norm(d)
+        if n <= self.settings.max_lag:
+            return np.zeros(2)
+        to = self.sim_position - d * (self.settings.max_lag / n)
+        move, self.position = to - self.position, to
+        return move
+
+    def _hold_feet(self, pose: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """engine.blend's foot hold, the one synthesis uses: while a blend fades or a
+        correction turned or moved the character, feet planted at both the database frame
+        shown before and this one stay where they were, and the character's ground position
+        absorbs it. A turn then pivots about the planted foot, and the position correction
+        acts only while no foot is planted; the max_lag bound still holds after the hold."""
+        prev, self._shown_frame = self._shown_frame, self.frame
+        last, self._last_pose = self._last_pose, pose
+        blending = 1 <= self._since_jump < self._blend_frames
+        if self._feet is None or last is None or not (blending or self._corrected):
+            self._feet_points = None
+            return pose
+        if self._feet_points is None:  # the previous frame's feet (kept from the last step when it held them)
+            self._feet_points = blend.foot_points(self._feet, *last)
+        rot, root = pose
+        corr, self._feet_points = blend.foot_hold_step(self._feet, self._feet_points, rot, root, self.frame, prev)
+        self.position = self.position + corr * self.db.unit
+        lag = self._clamp_lag() / self.db.unit  # the hold may undo the position correction: keep the bound
+        corr = corr + lag
+        self._feet_points = self._feet_points + lag
+        if self.path is None and not self.settings.adjust_position_when_steering:
+            self.sim_position = self.position.copy()
+        self._last_pose = (rot, root + np.array([corr[0], 0.0, corr[1]]))
+        return self._last_pose
 
     def _pose(self) -> tuple[np.ndarray, np.ndarray]:
         db, n = self.db, self._blend_frames

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from . import blend
 from .matching import TRAJECTORY_TIMES, MatchingDatabase, rotate_ground, trajectory_query, wrap_angle
 from .paths import Path, path_heading_at, path_point_at, path_project_near
 
@@ -127,7 +128,28 @@ def steering_query(db: MatchingDatabase, frame: int, position, heading: float, t
     return db.normalise(trajectory_query(raw, local_pos, local_hdg))
 
 
+def controller_feet(db: MatchingDatabase) -> blend.Feet | None:
+    """engine.blend.Feet of a MatchingDatabase (file units) for the controller's foot hold,
+    with foot contacts found on each clip (mirrors included) by engine.contacts; computed
+    once per database."""
+    if "_feet" not in db.__dict__:
+        from .contacts import foot_contacts, foot_joints, leg_length
+
+        t = db.template
+        fj = foot_joints(t.names)
+        hips = db.ground + rotate_ground(db.hips_offset, db.heading)
+        root = np.stack((hips[:, 0], db.hips_height, hips[:, 1]), axis=1) / db.unit
+        contacts = np.zeros((db.num_frames, len(fj)), dtype=bool)
+        leg = leg_length(t.names, t.parents, t.offsets)
+        for a, b in zip(db.range_starts, db.range_stops):
+            pos = t.replace(rotations=db.rotations[a:b], root=root[a:b]).positions()
+            contacts[a:b] = foot_contacts(pos, fj, 1.0 / db.fps, leg)
+        db.__dict__["_feet"] = blend.feet_for(t.names, t.parents, t.offsets, contacts, fj)
+    return db.__dict__["_feet"]
+
+
 __all__ = [
+    "controller_feet",
     "LN2", "halflife_to_damping", "spring_velocity_step", "spring_angle_step", "desired_velocity",
     "frame_ground_speed", "start_frame_for", "path_goal", "predicted_trajectory", "steering_query",
 ]

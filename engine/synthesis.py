@@ -296,11 +296,9 @@ class Walker:
         if self._feet is not None and 1 <= self._s < self._n and self._n > 1:
             if self._last_points is None:  # the previous frame's feet (kept from the last step)
                 self._last_points = blend.foot_points(self._feet, self._last.rotations, self._last.root)
-            now = blend.foot_points(self._feet, pose.rotations, pose.root)
-            corr = blend.foot_lock_steps(self._feet, np.stack((self._last_points, now))[None], np.array([g]), np.array([f]))[0]
+            corr, self._last_points = blend.foot_hold_step(self._feet, self._last_points, pose.rotations, pose.root, g, f)
             self.position = self.position + corr
             pose = Pose(pose.frame, pose.rotations, pose.root + np.array([corr[0], 0.0, corr[1]]), jumped)
-            self._last_points = now + corr
         else:
             self._last_points = None
         self._last = pose

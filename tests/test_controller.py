@@ -72,6 +72,32 @@ def test_steered_heading_follows_the_schedule(db):
     assert_no_freeze(run.motion, db)
 
 
+def contact_foot_speed(motion, db) -> float:
+    """engine.contacts' foot skating on the output: mean horizontal speed (m/s) of the lower
+    of ankle and toe while that foot's contact (found on the output itself) lasts."""
+    from engine.contacts import foot_contacts, foot_joints, foot_skating, leg_length
+
+    p = motion.positions() * db.unit
+    feet = foot_joints(motion.names)
+    leg = leg_length(motion.names, motion.parents, motion.offsets) * db.unit
+    return foot_skating(p, foot_contacts(p, feet, motion.frame_time, leg), feet, motion.frame_time)["mean_speed"]
+
+
+def test_steered_run_holds_planted_feet(db, clips):
+    """Feet planted in the clips stay planted through blends and heading corrections: the
+    steered run's contact foot speed is near the source clips' (0.11 m/s); without the hold
+    (engine.blend.foot_hold_step) it was 0.22 m/s."""
+    from engine.controller import ControllerSettings
+
+    motions, _, _ = clips
+    source = np.mean([contact_foot_speed(m, db) for m in motions])
+    schedule = parse_steer_schedule("0:0,4:90,8:-90")
+    held = contact_foot_speed(steer_run(db, schedule, frames=int(12 * db.fps), seed=0).motion, db)
+    loose = contact_foot_speed(steer_run(db, schedule, frames=int(12 * db.fps), seed=0, settings=ControllerSettings(foot_lock=False)).motion, db)
+    assert held < 0.15 < loose, (held, loose, source)
+    assert held < 1.3 * source, (held, source)
+
+
 def test_steering_answers_within_a_quarter_second(db):
     ctrl = SteeringController(db, heading=0.0, seed=2)
     for _ in range(45):
