@@ -8,23 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_matching import archive_clips
+from steering_support import clips, db  # noqa: F401 (module-scoped fixtures)
 
 from engine import quat
 from engine.controller import SteeringController, follow_run, parse_steer_schedule, steer_run
-from engine.matching import MatchingJoints, database_build_matching_features, facing_heading
+from engine.matching import MatchingJoints, facing_heading
 from engine.paths import circle_path, path_deviation, path_from_points
-
-
-@pytest.fixture(scope="module")
-def clips():
-    return archive_clips("walk", "run")
-
-
-@pytest.fixture(scope="module")
-def db(clips):
-    motions, names, unit = clips
-    return database_build_matching_features(motions, names, unit=unit)
 
 
 def headings_deg(motion) -> np.ndarray:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import SAMPLE_ARCHIVE
+from steering_support import clips, db  # noqa: F401 (module-scoped fixtures)
 
 import engine
 from engine import quat
@@ -18,34 +19,6 @@ from engine.matching import (
 )
 from engine.mirror import mirror_joint_map, mirror_motion, mirror_name, mirror_positions
 
-CMU_UNIT = 0.0254 / 0.45
-
-
-def archive_clips(*groups: str, fps: int = 30) -> tuple[list[engine.Motion], list[str], float]:
-    """The sample clips at `fps` (frame 0, a synthetic T-pose, dropped), on the maximal
-    skeleton when the converter is there, else on CMU's skeleton; with their unit in metres."""
-    paths = sorted(p for g in groups for p in (SAMPLE_ARCHIVE / g).glob("*.bvh"))
-    to_maximal = getattr(engine, "to_maximal", None)
-    clips = []
-    for p in paths:
-        m = engine.load_bvh(p).slice(1, None)
-        if to_maximal is not None:
-            clips.append(to_maximal(m, fps=fps))
-        else:
-            step = int(round(m.fps / fps))
-            clips.append(m.slice(0, None, step))
-    return clips, [p.stem for p in paths], (1.0 if to_maximal is not None else CMU_UNIT)
-
-
-@pytest.fixture(scope="module")
-def clips():
-    return archive_clips("walk", "run")
-
-
-@pytest.fixture(scope="module")
-def db(clips):
-    motions, names, unit = clips
-    return database_build_matching_features(motions, names, unit=unit)
 
 
 def test_mirror_names_pair_left_and_right():
