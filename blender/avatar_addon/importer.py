@@ -15,6 +15,15 @@ import bpy
 _PATCHED = "_avatar_open_without_U"
 
 
+def scene_clear() -> None:
+    """Remove every object, armature and action (a clean scene for the next import)."""
+    for obj in list(bpy.data.objects):
+        bpy.data.objects.remove(obj, do_unlink=True)
+    for coll in (bpy.data.armatures, bpy.data.actions):
+        for item in list(coll):
+            coll.remove(item)
+
+
 def patch_bvh_importer_open() -> None:
     """Make Blender 3.4's BVH importer work on Python 3.11.
 

@@ -18,14 +18,6 @@ import bpy
 MODULE = "avatar_addon"
 
 
-def scene_clear() -> None:
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj, do_unlink=True)
-    for coll in (bpy.data.armatures, bpy.data.actions):
-        for item in list(coll):
-            coll.remove(item)
-
-
 def install(zip_path: str, avatar_command: str) -> dict:
     import addon_utils
 
@@ -59,6 +51,8 @@ def run_one(props: dict) -> dict:
 
 
 def _run_one(props: dict) -> dict:
+    from avatar_addon.importer import scene_clear  # the installed add-on's own
+
     scene_clear()
     scene = bpy.context.scene
     scene.render.fps, scene.render.fps_base = 25, 1.0  # not what any motion uses

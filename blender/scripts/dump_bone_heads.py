@@ -21,14 +21,7 @@ import bpy
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # blender/ -> avatar_addon
 from avatar_addon import importer  # noqa: E402
-
-
-def scene_clear() -> None:
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj, do_unlink=True)
-    for coll in (bpy.data.armatures, bpy.data.actions):
-        for item in list(coll):
-            coll.remove(item)
+from avatar_addon.importer import scene_clear  # noqa: E402
 
 
 def dump_one(path: str) -> dict:
