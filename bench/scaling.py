@@ -4,14 +4,17 @@ Data: bench/large_archive.py (the sample clips time-warped, mirrored and perturb
 CMU skeleton at 30 fps. Build = candidates (distances, threshold, local maxima, nearby,
 contacts) + per-frame cap + SCC, on the same feature matrix, in the same process, after one
 warm-up build of each kind on the first 5,000 frames (imports, first touches of memory):
-  1. exact (blocked GEMMs, every pair) and ANN (engine.graph.candidates), at --frames (100,000);
-     the recall is the share of the exact build's final transitions that the ANN build has,
-     a match within one frame (source and target) counting;
+  1. exact (blocked GEMMs, every pair) and ANN (engine.graph.candidates), at --frames (100,000),
+     --repeat (2) runs of each, alternated, the fastest of each compared (on this VM the first
+     touch of fresh memory costs ~10 s a GB and freed memory is soon handed back, so one run
+     alone says as much about the machine as about the build); the recall is the share of the
+     exact build's final transitions that the ANN build has, a match within one frame (source
+     and target) counting;
   2. exact on a Dask LocalCluster of 2 worker processes x 1 thread (the same 2 cores) against
      the local threaded exact build, at --dask-frames (20,000); the results must be identical.
 Peak memory: ru_maxrss of this process.
 
-    .venv/bin/python bench/scaling.py [--frames 100000] [--dask-frames 20000] [--cap 8]
+    .venv/bin/python bench/scaling.py [--frames 100000] [--dask-frames 20000] [--cap 8] [--repeat 2]
 """
 
 from __future__ import annotations
@@ -60,7 +63,8 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=100_000)
     ap.add_argument("--dask-frames", type=int, default=20_000)
     ap.add_argument("--cap", type=int, default=candidates.LARGE_CAP)
-    ap.add_argument("--neighbours", type=int, default=candidates.NEIGHBOURS)
+    ap.add_argument("--nprobe", type=int, default=candidates.NPROBE)
+    ap.add_argument("--repeat", type=int, default=2, help="runs of each kind; the fastest of each is compared")
     ap.add_argument("--skip-ann", action="store_true")
     ap.add_argument("--skip-dask", action="store_true")
     args = ap.parse_args()
@@ -71,11 +75,18 @@ def main() -> None:
         w = int(starts[np.searchsorted(starts, 5000)])  # warm both code paths (imports, first touches) on whole clips
         for method in ("ann", "exact"):
             build(X[:w], starts[starts <= w], cc[:w], sigma, args.cap, method=method)
-        ta, ca, ga = build(X, starts, cc, sigma, args.cap, method="ann", neighbours=args.neighbours)
+        runs: dict[str, list] = {"ann": [], "exact": []}
+        for _ in range(args.repeat):  # alternated, so neither kind has the machine's fresh memory to itself
+            runs["ann"].append(build(X, starts, cc, sigma, args.cap, method="ann", nprobe=args.nprobe))
+            runs["exact"].append(build(X, starts, cc, sigma, args.cap, method="exact"))
+        for kind, rs in runs.items():
+            print(f"{kind:5s} " + ", ".join(f"{r[0]:.2f} s" for r in rs), flush=True)
+        ta, ca, ga = min(runs["ann"], key=lambda r: r[0])
+        te, ce, ge = min(runs["exact"], key=lambda r: r[0])
+        del runs
         print(
             f"ann   {ta:7.2f} s  final {len(ga.src)} transitions, {int(ga.alive.sum())} frames in the SCC", flush=True
         )
-        te, ce, ge = build(X, starts, cc, sigma, args.cap, method="exact")
         print(
             f"exact {te:7.2f} s  final {len(ge.src)} transitions, {int(ge.alive.sum())} frames in the SCC", flush=True
         )
@@ -83,7 +94,7 @@ def main() -> None:
         cap_a = pruning.cap_per_frame(ca.src, ca.dst, ca.dist, args.cap)
         cand_recall = recall(pruning.Candidates(*cap_e, {}), pruning.Candidates(*cap_a, {}), F)
         print(
-            f"cap {args.cap}, neighbours {args.neighbours}: ANN / exact wall time {ta / te:.3f} (target <= 0.35); "
+            f"cap {args.cap}, nprobe {args.nprobe}: ANN / exact wall time {ta / te:.3f} (target <= 0.35); "
             f"final transitions kept {recall(ge, ga, F):.4f} (target >= 0.95); "
             f"capped candidates kept {cand_recall:.4f}; "
             f"load average {load()}; peak memory {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB",

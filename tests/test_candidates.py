@@ -68,13 +68,12 @@ def test_ann_keeps_only_exact_local_minima_and_most_of_the_best(small):
     X, starts, cc, sigma = small
     F = len(X)
     exact = candidates.build_candidates(X, starts, cc, sigma, 0.3, 6, method="exact")
-    ann = candidates.build_candidates(X, starts, cc, sigma, 0.3, 6, method="ann", neighbours=128)
-    again = candidates.build_candidates(X, starts, cc, sigma, 0.3, 6, method="ann", neighbours=128)
+    ann = candidates.build_candidates(X, starts, cc, sigma, 0.3, 6, method="ann", nprobe=4)
+    again = candidates.build_candidates(X, starts, cc, sigma, 0.3, 6, method="ann", nprobe=4)
     assert np.array_equal(ann.src, again.src) and np.array_equal(ann.dst, again.dst)  # deterministic
-    assert 0 < len(ann.src) <= len(exact.src)
-    # every ANN transition is an exact one (the same local-minimum rule on exact distances),
-    # up to float32 rounding on exact ties
-    assert _recall_within_one(ann.src, ann.dst, exact.src, exact.dst, F) > 0.99
+    assert 0 < len(ann.src) < len(exact.src)  # 4 lists of 150 searched: some are missed
+    # every ANN transition is an exact one: the same local-minimum rule on the same distances
+    assert np.isin(_keys(ann.src, ann.dst, F), _keys(exact.src, exact.dst, F)).all()
     # its distance is the exact distance D(i, j) = |f[i + 1] - f[j]|^2
     d = ((X[ann.src + 1].astype(float) - X[ann.dst]) ** 2).sum(1)
     assert np.allclose(ann.dist, d, rtol=1e-4, atol=1e-4)
@@ -82,7 +81,19 @@ def test_ann_keeps_only_exact_local_minima_and_most_of_the_best(small):
     ea = pruning.cap_per_frame(exact.src, exact.dst, exact.dist, 8)
     aa = pruning.cap_per_frame(ann.src, ann.dst, ann.dist, 8)
     assert _recall_within_one(ea[0], ea[1], aa[0], aa[1], F) > 0.9
-    assert ann.counts["threshold"] <= exact.counts["threshold"]
+    assert ann.counts["threshold"] < exact.counts["threshold"]
+
+
+def test_ann_that_searches_every_list_is_the_exact_build(small):
+    """The block test is the exact build's test: with every list searched, every pair is in
+    some block with all of its 8 neighbours, and the result is the exact one (clip starts and
+    ends, pairs of two first frames, and the threshold count included)."""
+    X, starts, cc, sigma = small
+    exact = candidates.build_candidates(X, starts, cc, sigma, 0.3, 6, method="exact")
+    every = candidates.build_candidates(X, starts, cc, sigma, 0.3, 6, method="ann", nprobe=10**6)
+    assert every.counts == exact.counts
+    assert np.array_equal(every.src, exact.src) and np.array_equal(every.dst, exact.dst)
+    assert np.allclose(every.dist, exact.dist, rtol=1e-6, atol=1e-6)  # one GEMM shape or another
 
 
 def test_auto_and_default_cap():

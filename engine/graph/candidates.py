@@ -1,11 +1,12 @@
 """How the transition candidates are found: exact blocks here, exact tiles on a Dask cluster,
-or approximate nearest neighbours (faiss) followed by Lee's exact checks.
+or approximate neighbours (faiss IVF lists) scanned exactly, with Lee's rules on exact distances.
 
     method "exact"  every pair of frames, blocked float32 GEMMs (engine.graph.motion_graph)
-    method "ann"    the `neighbours` nearest frames of every frame (faiss IVF-Flat on the frame
-                    features), then, exactly as the exact build does on those pairs: the exact
-                    distance of every candidate, the threshold, and the 8-neighbour local
-                    minimum from the exact distances of frames (k +- 1, j +- 1)
+    method "ann"    the frames are put in IVF lists (faiss k-means, about 4 sqrt(F) lists); each
+                    list is compared with the NPROBE lists nearest it (itself included), in one
+                    exact block: a GEMM of the same augmented rows as the exact build, holding
+                    every pair's 8 neighbours (k +- 1, j +- 1), so the threshold and the
+                    local-minimum test are exactly the exact build's on the pairs searched
     method "auto"   "ann" from ANN_FRAMES frames on, "exact" below
 
 Either way the later rules (nearby, contacts, per-frame cap, SCC) are the same code. A
@@ -13,13 +14,13 @@ Dask scheduler address runs an exact build's row blocks as tasks on the cluster
 (engine.graph.cluster); the result is identical to the local exact build.
 
 What ANN finds. A pair is kept only if it is a local minimum of the exact distances, so ANN
-never adds a transition the exact build would not have; it can miss one whose frame pair is
-not among either frame's `neighbours` nearest. The best transitions of each frame are the
-nearest pairs, so with the per-frame cap that big databases use (LARGE_CAP) ANN keeps almost
-all of them (docs/scaling.md has the measured recall). The threshold count of an ANN build
-is the number of ordered pairs under the threshold *among the neighbours searched* (a lower
-bound of the exact count). Deterministic: the k-means of the index is seeded and every
-search is exhaustive within its probed lists.
+never adds a transition the exact build would not have; it misses a pair whose frames are in
+lists that do not search each other. Near frames share a list or neighbouring lists, and the
+best transitions of each frame are its nearest pairs, so with the per-frame cap that big
+databases use (LARGE_CAP) ANN keeps almost all of them (docs/scaling.md has the measured
+recall). The threshold count of an ANN build is the number of ordered pairs under the
+threshold *among the pairs searched* (a lower bound of the exact count). Deterministic for a
+given seed: the k-means is seeded and every block is exact.
 
 faiss is imported lazily, inside ann_pairs, so the engine's core needs only numpy and scipy.
 """
@@ -32,7 +33,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from . import motion_graph
-from .distances import clip_layout
+from .distances import augment, blas_threads, clip_layout, nonzero_2d
 from .pruning import Candidates
 
 METHODS = ("exact", "ann", "auto")
@@ -43,8 +44,7 @@ ANN_FRAMES = 50_000
 #: otherwise (max_per_frame): 1M frames x 40 jumps would outweigh the motion itself.
 LARGE_FRAMES = 50_000
 LARGE_CAP = 8
-#: neighbours searched per frame, and lists probed per search (IVF-Flat)
-NEIGHBOURS = 256
+#: lists each IVF list is compared with, itself included
 NPROBE = 8
 
 
@@ -73,7 +73,7 @@ def build_candidates(
     scheduler: str | None = None,
     new_from: int = 0,
     seed: int = 0,
-    neighbours: int = NEIGHBOURS,
+    nprobe: int = NPROBE,
     progress=None,
 ) -> Candidates:
     """Transitions that pass the threshold, local maxima, nearby and contact rules.
@@ -91,7 +91,7 @@ def build_candidates(
             X,
             starts,
             dmax,
-            neighbours=neighbours,
+            nprobe=nprobe,
             seed=seed,
             progress=progress,
         )
@@ -106,74 +106,98 @@ def build_candidates(
     return motion_graph.pair_transitions(k, j, s, counts, starts, contact_codes, min_jump)
 
 
-# ---- approximate neighbours -------------------------------------------------------------------
-def _subset(index, queries: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """Exact squared distances from queries[n] to the indexed rows labels[n, :] (-1: inf)."""
+# ---- approximate neighbours: IVF lists, scanned a list at a time ---------------------------------
+def ivf_lists(X: np.ndarray, nprobe: int, seed: int) -> tuple[list[np.ndarray], np.ndarray]:
+    """The IVF lists of the frames (faiss k-means, seeded): each list's frames, ascending, and
+    (nlist, nprobe) the lists each list searches: itself and those whose centroids are nearest
+    its centroid."""
     import faiss
 
-    labels = np.ascontiguousarray(labels, dtype=np.int64)
-    q = np.ascontiguousarray(queries, dtype=np.float32)
-    out = np.empty(labels.shape, np.float32)
-    if len(q):
-        index.compute_distance_subset(
-            len(q), faiss.swig_ptr(q), labels.shape[1], faiss.swig_ptr(out), faiss.swig_ptr(labels)
-        )
-    return out
+    F, d = X.shape
+    nlist = int(max(1, min(4 * np.sqrt(F), F // 40)))
+    kmeans = faiss.Kmeans(d, nlist, niter=10, seed=int(seed), min_points_per_centroid=16, max_points_per_centroid=16)
+    rng = np.random.default_rng(seed)
+    kmeans.train(X[np.sort(rng.choice(F, min(F, 16 * nlist), replace=False))])
+    quantizer = faiss.IndexFlatL2(d)
+    quantizer.add(kmeans.centroids)
+    _, assign = quantizer.search(X, 1)
+    _, probes = quantizer.search(kmeans.centroids, int(min(nprobe, nlist)))
+    own = np.arange(nlist)
+    lost = ~(probes == own[:, None]).any(axis=1)  # a centroid tied with another: search itself anyway
+    probes[lost, -1] = own[lost]
+    order = np.argsort(assign.ravel(), kind="stable")
+    bounds = np.searchsorted(assign.ravel()[order], np.arange(nlist + 1))
+    return [order[bounds[c] : bounds[c + 1]] for c in range(nlist)], probes
 
 
-def row_distances(index, X: np.ndarray, rows: np.ndarray, labels: np.ndarray, chunk: int = 1 << 16) -> np.ndarray:
-    """(n, w) exact squared distances from X[rows[n]] to X[labels[n, :]] (-1: inf)."""
-    out = np.empty(labels.shape, np.float32)
-    for a in range(0, len(rows), chunk):
-        out[a : a + chunk] = _subset(index, X[rows[a : a + chunk]], labels[a : a + chunk])
-    return out
+def _with_clip_neighbours(frames: np.ndarray, first: np.ndarray, last: np.ndarray) -> np.ndarray:
+    """frames (ascending) and the frames either side of each inside its clip, ascending, unique."""
+    return np.unique(np.concatenate((frames, frames[~first[frames]] - 1, frames[~last[frames]] + 1)))
 
 
-def _unique_sorted(key: np.ndarray) -> np.ndarray:
-    key = np.sort(key)
-    return key[np.r_[True, key[1:] != key[:-1]]] if len(key) else key
+def _runs_apart(frames: np.ndarray, first: np.ndarray, F: int) -> tuple[np.ndarray, np.ndarray]:
+    """The block axis for ascending frames: F (a gap) before every run of consecutive frames of
+    one clip and at the end; and where each frame sits on it."""
+    gap = np.ones(len(frames), bool)
+    gap[1:] = (frames[1:] != frames[:-1] + 1) | first[frames[1:]]
+    at = np.arange(len(frames)) + np.cumsum(gap)
+    axis = np.full(len(frames) + int(gap.sum()) + 1, F, np.int64)
+    axis[at] = frames
+    return axis, at
+
+
+def block_minima(L, R, rows, cols, first, last, dmax):
+    """Exact local minima (k, j, S) among rows x cols (ascending frames) under dmax, and the
+    ordered pairs under dmax with k a valid row.
+
+    The block holds each row's and column's clip neighbours too, so every pair's 8 neighbours
+    (k +- 1, j +- 1) inside the clips are in it; gaps between runs are +inf. One GEMM of the
+    augmented rows (the exact build's arithmetic), a 3 x 3 minimum filter, one comparison."""
+    F = len(L)
+    rx, cx = _with_clip_neighbours(rows, first, last), _with_clip_neighbours(cols, first, last)
+    ra, r_at = _runs_apart(rx, first, F)
+    ca, c_at = _runs_apart(cx, first, F)
+    E = L[np.minimum(ra, F - 1)] @ R[np.minimum(ca, F - 1)].T
+    E[ra == F] = np.inf
+    E[:, ca == F] = np.inf
+    H = np.minimum(E[:, :-2], E[:, 1:-1])
+    np.minimum(H, E[:, 2:], out=H)
+    V = np.minimum(H[:-2], H[1:-1])  # the minimum of each 3 x 3 neighbourhood, itself included
+    np.minimum(V, H[2:], out=V)
+    C = E[1:-1, 1:-1]
+    centre_row = np.zeros(len(ra), bool)
+    centre_row[r_at[np.isin(rx, rows, assume_unique=True)]] = True
+    centre_col = np.zeros(len(ca), bool)
+    centre_col[c_at[np.isin(cx, cols, assume_unique=True)]] = True
+    under = dmax > C
+    under &= centre_row[1:-1, None]
+    under &= centre_col[None, 1:-1]
+    valid = ~first[np.minimum(ra[1:-1], F - 1)]  # rows that are i + 1 for a transition i -> j
+    n_thr = int(np.count_nonzero(under[valid])) - int(np.count_nonzero(~first[rows]))  # less the pairs (k, k)
+    under &= V >= C
+    n, m = nonzero_2d(under)
+    k, j = ra[n + 1], ca[m + 1]
+    own = k != j
+    return k[own], j[own], C[n[own], m[own]], n_thr
 
 
 def _threads() -> int:
-    # OpenMP spins: on a loaded machine more threads than free cores is slower, not faster
+    # on a loaded machine more threads than free cores is slower, not faster
     return max(1, min(os.cpu_count() or 1, int(os.environ.get("AVATAR_ANN_THREADS", os.cpu_count() or 1))))
 
 
-def neighbourhood(flat, X, k, j, first, last) -> np.ndarray:
-    """(n, 9) exact S(k + dk, j + dj), dk, dj in (-1, 0, 1) row-major (the pair itself at 4);
-    inf for a neighbour outside the clips of k or j. k ascending."""
-    F = len(X)
-    out = np.empty((len(k), 9), np.float32)
-    ok_j = np.stack((~first[j], np.ones(len(j), bool), ~last[j]), axis=1)
-    lab = np.stack((j - 1, j, j + 1), axis=1)
-    for a, dk in enumerate((-1, 0, 1)):
-        ok_row = np.ones(len(k), bool) if dk == 0 else (~first[k] if dk < 0 else ~last[k])
-        out[:, 3 * a : 3 * a + 3] = row_distances(
-            flat, X, np.clip(k + dk, 0, F - 1), np.where(ok_j & ok_row[:, None], lab, -1)
-        )
-    return out
-
-
-def ann_pairs(
-    X,
-    starts,
-    dmax: float,
-    neighbours: int = NEIGHBOURS,
-    nprobe: int = NPROBE,
-    seed: int = 0,
-    progress=None,
-):
+def ann_pairs(X, starts, dmax: float, nprobe: int = NPROBE, seed: int = 0, progress=None):
     """Unordered pairs {k, j} (k < j) that pass the threshold and the 8-neighbour local minimum
-    on exact distances, among each frame's `neighbours` approximate nearest frames; with their
-    distance and the counts of the pairs and threshold stages."""
+    on exact distances, among the frames of the IVF lists each frame's list searches; with
+    their distance and the counts of the pairs and threshold stages."""
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before libgomp starts: no spinning on a busy machine
     import faiss
 
     faiss.omp_set_num_threads(_threads())
     X = np.ascontiguousarray(X, dtype=np.float32)
-    F, d = X.shape
+    F = len(X)
     starts = np.asarray(starts, dtype=np.int64)
-    cid, first, last = clip_layout(starts, F)
+    _, first, last = clip_layout(starts, F)
     counts = {"pairs": motion_graph._valid_rows_in_new_pairs(~first, 0), "threshold": 0}
     if F < 2:
         z = np.zeros(0, np.int32)
@@ -183,109 +207,30 @@ def ann_pairs(
         if progress is not None:
             progress(f)
 
-    # 1. the index: IVF-Flat, its coarse k-means seeded; flat distances (no quantisation)
-    nlist = int(max(1, min(4 * np.sqrt(F), F // 40)))
-    kk = int(min(neighbours + 1, F))
-    if nlist >= 16:
-        index = faiss.IndexIVFFlat(faiss.IndexFlatL2(d), d, nlist)
-        index.cp.seed = int(seed)
-        index.cp.niter = 10
-        index.cp.min_points_per_centroid = 16
-        rng = np.random.default_rng(seed)
-        sample = np.sort(rng.choice(F, min(F, 16 * nlist), replace=False))
-        index.train(X[sample])
-        index.add(X)
-        index.nprobe = int(min(nprobe, nlist))
-    else:
-        index = faiss.IndexFlatL2(d)
-        index.add(X)
-    step(0.05)
-    # 2. neighbours of every frame, in chunks of rows (plus one row either side, for the
-    # vertical test). Each row's list is sorted by frame number. Definitive rejections only: a
-    # listed neighbour (k +- 1, j +- 1) nearer than (k, j) rules the pair out; unlisted ones
-    # are left to the exact check.
-    chunk = 1 << 14
-    W = F + 2  # row stride of the chunk's flattened keys
+    members, probes = ivf_lists(X, nprobe, seed)
+    L, R = augment(X)
+    step(0.1)
 
-    def rows_chunk(c0):
-        faiss.omp_set_num_threads(1)  # this thread's searches: the chunks themselves run in parallel
-        c1 = min(c0 + chunk, F)
-        h0, h1 = max(c0 - 1, 0), min(c1 + 1, F)
-        D, J = index.search(X[h0:h1], kk)
-        r = np.arange(h0, h1)[:, None]
-        ok = (J >= 0) & (r != J) & (dmax > D)
-        n_thr = int(np.count_nonzero(ok[c0 - h0 : c0 - h0 + (c1 - c0)] & ~first[r[c0 - h0 : c0 - h0 + (c1 - c0)]]))
-        comp = (np.where(ok, J, F + 1).astype(np.int64) << 32) | np.where(ok, D, np.inf).astype(np.float32).view(
-            np.int32
-        )
-        comp.sort(axis=1)
-        J = comp >> 32
-        D = (comp & 0xFFFFFFFF).astype(np.uint32).view(np.float32)
-        del comp
-        Jc = np.minimum(J, F - 1)
-        adj = np.zeros(J.shape, bool)
-        adj[:, :-1] = (J[:, 1:] == J[:, :-1] + 1) & (J[:, 1:] < F) & (cid[Jc[:, 1:]] == cid[Jc[:, :-1]])
-        keep = J < F
-        keep[:, :-1] &= ~(adj[:, :-1] & (D[:, 1:] < D[:, :-1]))
-        keep[:, 1:] &= ~(adj[:, :-1] & (D[:, :-1] < D[:, 1:]))
-        keep[: c0 - h0] = False
-        keep[c0 - h0 + (c1 - c0) :] = False
-        ri, ci = np.nonzero(keep)
-        jj, dd, kr = J[ri, ci], D[ri, ci], ri + h0
-        del adj, keep, Jc
-        G = (np.arange(h1 - h0, dtype=np.int64)[:, None] * W + J).ravel()
-        Dflat = D.ravel()
-        alive = np.ones(len(ri), bool)
-        ok_j = {-1: ~first[jj], 0: np.ones(len(jj), bool), 1: ~last[jj]}
-        for dk in (-1, 1):
-            ok_k = (~first[kr] if dk < 0 else ~last[kr]) & (kr + dk >= h0) & (kr + dk < h1)
-            for dj in (-1, 0, 1):
-                v = np.flatnonzero(alive & ok_k & ok_j[dj])
-                q = (ri[v] + dk) * W + jj[v] + dj
-                pos = np.minimum(np.searchsorted(G, q), len(G) - 1)
-                alive[v[(G[pos] == q) & (Dflat[pos] < dd[v])]] = False
-        a_, b_ = kr[alive].astype(np.int64), jj[alive].astype(np.int64)
-        return _unique_sorted(np.minimum(a_, b_) * F + np.maximum(a_, b_)), n_thr
+    def lists(batch):
+        out = []
+        for c in batch:
+            if len(members[c]):
+                cols = np.unique(np.concatenate([members[p] for p in probes[c]]))
+                out.append(block_minima(L, R, members[c], cols, first, last, dmax))
+        return out
 
-    key_parts, n_thr = [], 0
-    chunks = list(range(0, F, chunk))
-    with ThreadPoolExecutor(max(1, _threads())) as pool:  # faiss and numpy release the GIL
-        for n, (part, nt) in enumerate(pool.map(rows_chunk, chunks)):
-            key_parts.append(part)
-            n_thr += nt
-            step(0.05 + 0.6 * (n + 1) / len(chunks))
-    counts["threshold"] = n_thr
-    # 3. unordered, unique pairs (k < j), sorted by k
-    key = np.concatenate(key_parts)
-    del key_parts
-    key.sort()
-    key = key[np.r_[True, key[1:] != key[:-1]]] if len(key) else key
-    index = None  # the exact checks need the flat rows only
-    # 4. Lee's checks on exact distances, a slice of pairs at a time: the pair under the
-    # threshold and no nearer neighbour among its 8 in the grid
-    flat = faiss.IndexFlatL2(d)
-    flat.add(X)
-    part = 1 << 19
-
-    def check(a):
-        faiss.omp_set_num_threads(1)
-        k, j = key[a : a + part] // F, key[a : a + part] % F
-        N = neighbourhood(flat, X, k, j, first, last)  # (n, 9), the pair itself at 4
-        centre = N[:, 4].copy()
-        N[:, 4] = np.inf
-        ok = (dmax > centre) & (centre <= N.min(axis=1))
-        return k[ok].astype(np.int32), j[ok].astype(np.int32), centre[ok]
-
-    out_k, out_j, out_s = [], [], []
-    slices = list(range(0, len(key), part))
-    with ThreadPoolExecutor(max(1, _threads())) as pool:
-        for n, (k, j, s) in enumerate(pool.map(check, slices)):
-            out_k.append(k)
-            out_j.append(j)
-            out_s.append(s)
-            step(0.7 + 0.3 * (n + 1) / len(slices))
-    key = flat = None
-    k = np.concatenate(out_k) if out_k else np.zeros(0, np.int32)
-    j = np.concatenate(out_j) if out_j else np.zeros(0, np.int32)
-    s = np.concatenate(out_s) if out_s else np.zeros(0, np.float32)
-    return k.astype(np.int32), j.astype(np.int32), s.astype(np.float32), counts
+    batches = [range(a, min(a + 16, len(members))) for a in range(0, len(members), 16)]
+    ks, js, ss = [], [], []
+    with blas_threads(1), ThreadPoolExecutor(_threads()) as pool:  # GEMMs and ufuncs release the GIL
+        for n, found in enumerate(pool.map(lists, batches)):
+            for k, j, s, n_thr in found:
+                ks.append(k)
+                js.append(j)
+                ss.append(s)
+                counts["threshold"] += n_thr
+            step(0.1 + 0.85 * (n + 1) / len(batches))
+    k, j, s = np.concatenate(ks), np.concatenate(js), np.concatenate(ss)
+    # a pair is found from k's list, and again from j's if k is among the frames j's list searches
+    key, at = np.unique(np.minimum(k, j) * F + np.maximum(k, j), return_index=True)
+    step(1.0)
+    return (key // F).astype(np.int32), (key % F).astype(np.int32), s[at].astype(np.float32), counts

@@ -59,18 +59,29 @@ def default_workers() -> int:
 
 
 # ---- distances ---------------------------------------------------------------------------
-def augment(features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def augment(features: np.ndarray, chunk: int = 8192) -> tuple[np.ndarray, np.ndarray]:
     """Left and right augmented rows whose product is the squared distance.
 
     The rows are centred first: distances do not change when every row moves by the same
-    vector, and small norms lose less of the float32 |a|^2 + |b|^2 - 2 a.b to cancellation."""
-    f64 = np.asarray(features, dtype=np.float64)
-    if len(f64):
-        f64 = f64 - f64.mean(axis=0)
-    f = f64.astype(np.float32)
-    n2 = np.einsum("ij,ij->i", f.astype(np.float64), f.astype(np.float64)).astype(np.float32)[:, None]
-    one = np.ones_like(n2)
-    return np.ascontiguousarray(np.hstack((f, n2, one))), np.ascontiguousarray(np.hstack((-2.0 * f, one, n2)))
+    vector, and small norms lose less of the float32 |a|^2 + |b|^2 - 2 a.b to cancellation.
+    Rows are centred in float64 a chunk at a time, so no float64 copy of the whole matrix is
+    made (fresh memory costs page faults; the result is the same)."""
+    src = np.asarray(features)
+    F, d = src.shape
+    L = np.empty((F, d + 2), np.float32)
+    R = np.empty((F, d + 2), np.float32)
+    mean = src.mean(axis=0, dtype=np.float64) if F else np.zeros(d)
+    for a in range(0, F, chunk):
+        f = (src[a : a + chunk].astype(np.float64) - mean).astype(np.float32)
+        f64 = f.astype(np.float64)
+        n2 = np.einsum("ij,ij->i", f64, f64).astype(np.float32)
+        L[a : a + chunk, :d] = f
+        L[a : a + chunk, d] = n2
+        L[a : a + chunk, d + 1] = 1.0
+        R[a : a + chunk, :d] = -2.0 * f
+        R[a : a + chunk, d] = 1.0
+        R[a : a + chunk, d + 1] = n2
+    return L, R
 
 
 def mean_distance(features: np.ndarray, starts: np.ndarray, chunk: int = 1 << 16) -> float:
