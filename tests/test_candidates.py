@@ -90,10 +90,29 @@ def test_ann_that_searches_every_list_is_the_exact_build(small):
     ends, pairs of two first frames, and the threshold count included)."""
     X, starts, cc, sigma = small
     exact = candidates.build_candidates(X, starts, cc, sigma, 0.3, 6, method="exact")
-    every = candidates.build_candidates(X, starts, cc, sigma, 0.3, 6, method="ann", nprobe=10**6)
+    every = candidates.build_candidates(X, starts, cc, sigma, 0.3, 6, method="ann", nprobe=10**6, per_frame=0)
     assert every.counts == exact.counts
     assert np.array_equal(every.src, exact.src) and np.array_equal(every.dst, exact.dst)
     assert np.allclose(every.dist, exact.dist, rtol=1e-6, atol=1e-6)  # one GEMM shape or another
+
+
+def test_ann_keeps_each_frames_nearest_minima(small):
+    """per_frame P: every frame keeps (at least) its P nearest local minima, and nothing else
+    than local minima; with every list searched these are the exact build's."""
+    X, starts, _, sigma = small
+    F = len(X)
+    dmax = motion_graph.threshold_distance(sigma, 0.3)
+    k, j, s, _ = motion_graph.exact_pairs(np.asarray(X, np.float32), starts, dmax)
+    a, b, _, _ = candidates.ann_pairs(X, starts, dmax, nprobe=10**6, per_frame=2)
+    got = _keys(a, b, F)
+    assert np.isin(got, _keys(k, j, F)).all() and len(got) < len(k)
+    rows, cols, d = np.r_[k, j], np.r_[j, k], np.r_[s, s]  # each pair seen from both of its frames
+    order = np.lexsort((d, rows))
+    rows, cols = rows[order], cols[order]
+    start = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
+    rank = np.arange(len(rows)) - np.repeat(start, np.diff(np.r_[start, len(rows)]))
+    best = np.minimum(rows, cols)[rank < 2].astype(np.int64) * F + np.maximum(rows, cols)[rank < 2]
+    assert np.isin(best, got).all()
 
 
 def test_auto_and_default_cap():

@@ -76,7 +76,7 @@ def add_parser(sub) -> None:
         "--candidates",
         choices=("exact", "ann", "auto"),
         default="auto",
-        help="how transitions are found: every pair (exact), nearest neighbours then exact checks (ann), "
+        help="how transitions are found: every pair (exact), each frame against the frames near it (ann), "
         "or ann from 50,000 frames on (auto, the default); docs/scaling.md",
     )
     c.add_argument(

@@ -46,6 +46,9 @@ LARGE_FRAMES = 50_000
 LARGE_CAP = 8
 #: lists each IVF list is compared with, itself included
 NPROBE = 8
+#: local minima an ANN build keeps per frame, the nearest: 4x LARGE_CAP, so that the cap can
+#: be raised later (database.retune) and a million frames do not keep 130 million candidates
+PER_FRAME = 32
 
 
 def resolve_method(method: str, frames: int) -> str:
@@ -74,6 +77,7 @@ def build_candidates(
     new_from: int = 0,
     seed: int = 0,
     nprobe: int = NPROBE,
+    per_frame: int = PER_FRAME,
     progress=None,
 ) -> Candidates:
     """Transitions that pass the threshold, local maxima, nearby and contact rules.
@@ -92,6 +96,7 @@ def build_candidates(
             starts,
             dmax,
             nprobe=nprobe,
+            per_frame=per_frame,
             seed=seed,
             progress=progress,
         )
@@ -146,9 +151,10 @@ def _runs_apart(frames: np.ndarray, first: np.ndarray, F: int) -> tuple[np.ndarr
     return axis, at
 
 
-def block_minima(L, R, rows, cols, first, last, dmax):
-    """Exact local minima (k, j, S) among rows x cols (ascending frames) under dmax, and the
-    ordered pairs under dmax with k a valid row.
+def block_minima(L, R, rows, cols, first, last, dmax, per_frame=0):
+    """Exact local minima (k, j, S) among rows x cols (ascending frames) under dmax, at most
+    per_frame (0: all) per row k, the nearest; and the ordered pairs under dmax with k a valid
+    row.
 
     The block holds each row's and column's clip neighbours too, so every pair's 8 neighbours
     (k +- 1, j +- 1) inside the clips are in it; gaps between runs are +inf. One GEMM of the
@@ -175,10 +181,17 @@ def block_minima(L, R, rows, cols, first, last, dmax):
     valid = ~first[np.minimum(ra[1:-1], F - 1)]  # rows that are i + 1 for a transition i -> j
     n_thr = int(np.count_nonzero(under[valid])) - int(np.count_nonzero(~first[rows]))  # less the pairs (k, k)
     under &= V >= C
-    n, m = nonzero_2d(under)
-    k, j = ra[n + 1], ca[m + 1]
-    own = k != j
-    return k[own], j[own], C[n[own], m[own]], n_thr
+    n, m = nonzero_2d(under)  # row-major: by row, then column
+    own = ra[n + 1] != ca[m + 1]
+    n, m = n[own], m[own]
+    s = C[n, m]
+    if per_frame > 0 and len(n):  # each row's per_frame nearest minima
+        order = np.lexsort((s, n))
+        n, m, s = n[order], m[order], s[order]
+        row_start = np.flatnonzero(np.r_[True, n[1:] != n[:-1]])
+        rank = np.arange(len(n)) - np.repeat(row_start, np.diff(np.r_[row_start, len(n)]))
+        n, m, s = n[rank < per_frame], m[rank < per_frame], s[rank < per_frame]
+    return ra[n + 1], ca[m + 1], s, n_thr
 
 
 def _threads() -> int:
@@ -186,10 +199,11 @@ def _threads() -> int:
     return max(1, min(os.cpu_count() or 1, int(os.environ.get("AVATAR_ANN_THREADS", os.cpu_count() or 1))))
 
 
-def ann_pairs(X, starts, dmax: float, nprobe: int = NPROBE, seed: int = 0, progress=None):
+def ann_pairs(X, starts, dmax: float, nprobe: int = NPROBE, per_frame: int = PER_FRAME, seed: int = 0, progress=None):
     """Unordered pairs {k, j} (k < j) that pass the threshold and the 8-neighbour local minimum
-    on exact distances, among the frames of the IVF lists each frame's list searches; with
-    their distance and the counts of the pairs and threshold stages."""
+    on exact distances, among the frames of the IVF lists each frame's list searches, each
+    frame's per_frame nearest (0: all); with their distance and the counts of the pairs and
+    threshold stages."""
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before libgomp starts: no spinning on a busy machine
     import faiss
 
@@ -208,7 +222,7 @@ def ann_pairs(X, starts, dmax: float, nprobe: int = NPROBE, seed: int = 0, progr
             progress(f)
 
     members, probes = ivf_lists(X, nprobe, seed)
-    L, R = augment(X)
+    rows = list(augment(X))  # L, R; dropped once the blocks are done
     step(0.1)
 
     def lists(batch):
@@ -216,21 +230,26 @@ def ann_pairs(X, starts, dmax: float, nprobe: int = NPROBE, seed: int = 0, progr
         for c in batch:
             if len(members[c]):
                 cols = np.unique(np.concatenate([members[p] for p in probes[c]]))
-                out.append(block_minima(L, R, members[c], cols, first, last, dmax))
+                out.append(block_minima(rows[0], rows[1], members[c], cols, first, last, dmax, per_frame))
         return out
 
     batches = [range(a, min(a + 16, len(members))) for a in range(0, len(members), 16)]
-    ks, js, ss = [], [], []
+    keys, dists = [], []
     with blas_threads(1), ThreadPoolExecutor(_threads()) as pool:  # GEMMs and ufuncs release the GIL
         for n, found in enumerate(pool.map(lists, batches)):
             for k, j, s, n_thr in found:
-                ks.append(k)
-                js.append(j)
-                ss.append(s)
+                keys.append(np.minimum(k, j) * F + np.maximum(k, j))  # the unordered pair
+                dists.append(s)
                 counts["threshold"] += n_thr
             step(0.1 + 0.85 * (n + 1) / len(batches))
-    k, j, s = np.concatenate(ks), np.concatenate(js), np.concatenate(ss)
+    rows.clear()
+    key, dist = np.concatenate(keys), np.concatenate(dists)
+    del keys, dists
     # a pair is found from k's list, and again from j's if k is among the frames j's list searches
-    key, at = np.unique(np.minimum(k, j) * F + np.maximum(k, j), return_index=True)
+    order = np.argsort(key, kind="stable")
+    key, dist = key[order], dist[order]
+    del order
+    once = np.r_[True, key[1:] != key[:-1]]
+    key, dist = key[once], dist[once]
     step(1.0)
-    return (key // F).astype(np.int32), (key % F).astype(np.int32), s[at].astype(np.float32), counts
+    return (key // F).astype(np.int32), (key % F).astype(np.int32), dist.astype(np.float32), counts
