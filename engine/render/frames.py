@@ -6,6 +6,7 @@ numpy only (no OpenGL): the TUI and tests can build these without a renderer.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -34,10 +35,11 @@ class AvatarFrames:
         """(F, J, 3) the Motion's joints only, metres."""
         return self.points[:, : self.skeleton.num_joints]
 
-    @property
+    @cached_property
     def floor(self) -> float:
         """Ground height, metres: the 10th percentile of each frame's lowest point (a
-        planted foot), so one stray low frame does not sink the ground for the clip."""
+        planted foot), so one stray low frame does not sink the ground for the clip.
+        Computed once (a pass over every frame: callers ask for it per frame)."""
         if not self.points.size:
             return 0.0
         return float(np.percentile(self.points[..., 1].min(axis=1), 10))

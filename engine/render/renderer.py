@@ -114,6 +114,126 @@ def _install_colour_only_readback(pyrender_renderer_module) -> None:
     mod._avatar_colour_only = True
 
 
+@dataclass(frozen=True)
+class _Draw:
+    """One mesh node's draw call, with everything pyrender looks up per frame resolved once."""
+
+    node: Any
+    primitive: Any
+    program: int  # GL program id
+    loc_m: int
+    loc_v: int
+    loc_p: int
+    loc_colour: int  # material.base_color_factor, or -1
+    colour: np.ndarray  # (4,) float32
+    vao: int
+    mode: int
+    count: int
+    indexed: bool
+
+
+class _ForwardPass:
+    """pyrender's forward pass for an AvatarScene, FLAT shading, without its per-draw cost.
+
+    pyrender (renderer.py, `_forward_pass`) looks up the shader program, every uniform's
+    location and the material's state for each primitive of each frame, through PyOpenGL's
+    wrappers: about 2.5 ms a frame here, most of a terminal frame's render. This pass
+    resolves those once per scene (pyrender still makes the meshes, buffers and programs:
+    `_update_context`, `_get_primitive_program`) and draws in the scene's `draw_order`
+    with the same programs, matrices and GL state, so the picture is pyrender's."""
+
+    def __init__(self, pyrender_module) -> None:
+        self._pyrender = pyrender_module
+        self._scene = None
+        self._draws: list[_Draw] = []
+
+    def _prepare(self, r, avatar_scene) -> None:
+        from OpenGL import GL
+        from pyrender.constants import ProgramFlags
+
+        flags = self._pyrender.RenderFlags.FLAT | self._pyrender.RenderFlags.OFFSCREEN
+        r._update_context(avatar_scene.scene, flags)  # uploads this scene's meshes (and drops others')
+        draws = []
+        for node in avatar_scene.draw_order:
+            for prim in node.mesh.primitives:
+                program = r._get_primitive_program(prim, flags, ProgramFlags.USE_MATERIAL)
+                pid = int(program._program_id)
+
+                def loc(name: str, pid=pid) -> int:
+                    return int(GL.glGetUniformLocation(pid, name))
+
+                draws.append(
+                    _Draw(
+                        node,
+                        prim,
+                        pid,
+                        loc("M"),
+                        loc("V"),
+                        loc("P"),
+                        loc("material.base_color_factor"),
+                        np.asarray(prim.material.baseColorFactor, np.float32),
+                        int(prim._vaid),
+                        int(prim.mode),
+                        int(prim.indices.size if prim.indices is not None else len(prim.positions)),
+                        prim.indices is not None,
+                    )
+                )
+        self._scene, self._draws = avatar_scene, draws
+
+    def render(self, r, avatar_scene, width: int, height: int) -> np.ndarray:
+        """The colour picture of `avatar_scene` (already posed) through pyrender renderer `r`."""
+        import ctypes
+
+        from OpenGL import GL
+
+        if avatar_scene is not self._scene or any(not d.primitive._in_context() for d in self._draws):
+            self._prepare(r, avatar_scene)
+        scene = avatar_scene.scene
+        r.viewport_width, r.viewport_height = width, height
+        r._configure_main_framebuffer()
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, r._main_fb_ms)
+        GL.glViewport(0, 0, width, height)
+        GL.glEnable(GL.GL_DEPTH_TEST)
+        GL.glDepthMask(GL.GL_TRUE)
+        GL.glDepthFunc(GL.GL_LESS)
+        GL.glDepthRange(0.0, 1.0)
+        GL.glClearColor(*scene.bg_color)
+        GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
+        GL.glEnable(GL.GL_MULTISAMPLE)
+        # the material state pyrender sets per draw, the same for every draw here (opaque,
+        # one-sided, filled, no textures, no point sprites)
+        GL.glEnable(GL.GL_BLEND)
+        GL.glBlendFunc(GL.GL_ONE, GL.GL_ZERO)
+        GL.glPolygonMode(GL.GL_FRONT_AND_BACK, GL.GL_FILL)
+        GL.glEnable(GL.GL_CULL_FACE)
+        GL.glCullFace(GL.GL_BACK)
+        GL.glDisable(GL.GL_PROGRAM_POINT_SIZE)
+        cam = scene.main_camera_node
+        V = np.ascontiguousarray(np.linalg.inv(scene.get_pose(cam)), np.float32)
+        P = np.ascontiguousarray(cam.camera.get_projection_matrix(width=width, height=height), np.float32)
+        program = None
+        for d in self._draws:
+            if d.program != program:
+                program = d.program
+                GL.glUseProgram(program)
+                GL.glUniformMatrix4fv(d.loc_v, 1, GL.GL_TRUE, V)
+                GL.glUniformMatrix4fv(d.loc_p, 1, GL.GL_TRUE, P)
+            GL.glUniformMatrix4fv(d.loc_m, 1, GL.GL_TRUE, np.ascontiguousarray(scene.get_pose(d.node), np.float32))
+            if d.loc_colour >= 0:
+                GL.glUniform4fv(d.loc_colour, 1, d.colour)
+            GL.glBindVertexArray(d.vao)
+            n = len(d.primitive.poses) if d.primitive.poses is not None else 1
+            if d.indexed:
+                GL.glDrawElementsInstanced(d.mode, d.count, GL.GL_UNSIGNED_INT, ctypes.c_void_p(0), n)
+            else:
+                GL.glDrawArraysInstanced(d.mode, 0, d.count, n)
+        GL.glBindVertexArray(0)
+        GL.glUseProgram(0)
+        GL.glFlush()
+        color, _ = r._read_main_framebuffer(scene, self._pyrender.RenderFlags.FLAT)
+        return color
+
+
 class Renderer:
     """pyrender's OffscreenRenderer plus a cache of scenes (one per skeleton and style)."""
 
@@ -137,6 +257,7 @@ class Renderer:
             ) from exc
         self._scenes: collections.OrderedDict = collections.OrderedDict()
         self._samples = 4  # pyrender's own default, until the first job says otherwise
+        self._pass = _ForwardPass(self._pyrender)
         self.frames_rendered = 0
 
     def _check_thread(self) -> None:
@@ -189,7 +310,10 @@ class Renderer:
         GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
         with _MSAA_LOCK:  # the switch is process-wide: hold it while pyrender may make a framebuffer
             _MSAA_SAMPLES[0] = samples
-            color, _ = off.render(scene.scene, self._pyrender.RenderFlags.FLAT)
+            if off._renderer is not None and off._platform.supports_framebuffers():
+                color = self._pass.render(off._renderer, scene, w, h)
+            else:  # OSMesa draws into its window buffer: pyrender's own pass
+                color, _ = off.render(scene.scene, self._pyrender.RenderFlags.FLAT)
         self.frames_rendered += 1
         return color
 

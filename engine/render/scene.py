@@ -209,6 +209,7 @@ class AvatarScene:
         self._bone_mesh = _baked_mesh(_cylinder(style.bone), np.repeat(eye[None], nb, 0))
         self._joint_mesh = _baked_mesh(_sphere(style.joint), np.repeat(eye[None], n, 0))
         # draw order: grid, shadows, then the avatar over them
+        self.draw_order: list[pyrender.Node] = []  # the mesh nodes, in the order they are drawn
         self._grid_node = None
         self._grid_at: tuple[float, float, float] | None = None
         if style.show_grid:
@@ -219,6 +220,7 @@ class AvatarScene:
                 material=pyrender.MetallicRoughnessMaterial(baseColorFactor=(*c, 1.0)),
             )
             self._grid_node = self.scene.add(pyrender.Mesh([prim]))
+            self.draw_order.append(self._grid_node)
         self._shadow_meshes = []
         if style.show_shadow:
             self._shadow_meshes = [
@@ -226,15 +228,15 @@ class AvatarScene:
                 _unlit_mesh(_sphere(style.shadow), style.shadow, np.repeat(eye[None], n, 0)),
             ]
             for m in self._shadow_meshes:
-                self.scene.add(m)
+                self.draw_order.append(self.scene.add(m))
         self._contact_mesh = None
         if style.show_contacts:
             self._contact_mesh = _unlit_mesh(_ring(), style.contact, np.repeat(eye[None], n, 0))
-            self.scene.add(self._contact_mesh)
-        self.scene.add(self._bone_mesh)
-        self.scene.add(self._joint_mesh)
+            self.draw_order.append(self.scene.add(self._contact_mesh))
+        self.draw_order.append(self.scene.add(self._bone_mesh))
+        self.draw_order.append(self.scene.add(self._joint_mesh))
         self._highlight_mesh = _baked_mesh(_sphere(style.highlight), eye[None])
-        self.scene.add(self._highlight_mesh)
+        self.draw_order.append(self.scene.add(self._highlight_mesh))
         self._to_light = np.array([0.0, 1.0, 0.0])
         self._camera = pyrender.PerspectiveCamera(yfov=np.radians(40.0))
         self._camera_node = self.scene.add(self._camera, pose=np.eye(4))
