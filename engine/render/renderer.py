@@ -114,6 +114,11 @@ def _install_colour_only_readback(pyrender_renderer_module) -> None:
     mod._avatar_colour_only = True
 
 
+def _f32(a) -> Any:
+    """A contiguous float32 array, as PyOpenGL takes it (its stubs know no ndarray)."""
+    return np.ascontiguousarray(a, np.float32)
+
+
 @dataclass(frozen=True)
 class _Draw:
     """One mesh node's draw call, with everything pyrender looks up per frame resolved once."""
@@ -209,8 +214,8 @@ class _ForwardPass:
         GL.glCullFace(GL.GL_BACK)
         GL.glDisable(GL.GL_PROGRAM_POINT_SIZE)
         cam = scene.main_camera_node
-        V = np.ascontiguousarray(np.linalg.inv(scene.get_pose(cam)), np.float32)
-        P = np.ascontiguousarray(cam.camera.get_projection_matrix(width=width, height=height), np.float32)
+        V = _f32(np.linalg.inv(scene.get_pose(cam)))
+        P = _f32(cam.camera.get_projection_matrix(width=width, height=height))
         program = None
         for d in self._draws:
             if d.program != program:
@@ -218,9 +223,9 @@ class _ForwardPass:
                 GL.glUseProgram(program)
                 GL.glUniformMatrix4fv(d.loc_v, 1, GL.GL_TRUE, V)
                 GL.glUniformMatrix4fv(d.loc_p, 1, GL.GL_TRUE, P)
-            GL.glUniformMatrix4fv(d.loc_m, 1, GL.GL_TRUE, np.ascontiguousarray(scene.get_pose(d.node), np.float32))
+            GL.glUniformMatrix4fv(d.loc_m, 1, GL.GL_TRUE, _f32(scene.get_pose(d.node)))
             if d.loc_colour >= 0:
-                GL.glUniform4fv(d.loc_colour, 1, d.colour)
+                GL.glUniform4fv(d.loc_colour, 1, _f32(d.colour))
             GL.glBindVertexArray(d.vao)
             n = len(d.primitive.poses) if d.primitive.poses is not None else 1
             if d.indexed:
