@@ -70,20 +70,31 @@ class _Row:
         return _Row([Segment(text[x - self.starts[i] :], style)] + self.segments[i + 1 :], [x] + self.starts[i + 1 :])
 
 
+_SEGMENTS: dict[int, Segment] = {}  # (top << 40) | (bottom << 16) | cells -> its Segment
+
+
 def _rows(image: np.ndarray, x0: int = 0) -> list[_Row]:
     """(2R, W, 3) uint8 -> R rows of Segments (text only '▀' and spaces, never markup),
-    for cells that start at column x0."""
+    for cells that start at column x0. A run's Segment depends only on its colour pair and
+    its length, so Segments are cached by those (a moving picture repeats most of its runs
+    from frame to frame; only new ones are made)."""
     from engine.render.terminal import halfblock_runs
 
     rows, cols, lengths, top, bottom = halfblock_runs(image)
-    keys = ((top << 24) | bottom).tolist()
-    same = (top == bottom).tolist()
+    assert image.shape[1] < 1 << 16  # a run's length fits in the key's low 16 bits
+    keys = ((top.astype(np.uint64) << 40) | (bottom.astype(np.uint64) << 16) | lengths.astype(np.uint64)).tolist()
     out = [_Row([], []) for _ in range(image.shape[0] // 2)]
-    styles, style = _STYLES, _style
-    for r, x, n, k, blank in zip(rows.tolist(), (cols + x0).tolist(), lengths.tolist(), keys, same, strict=True):
+    cache = _SEGMENTS
+    if len(cache) > 65536:
+        cache.clear()
+    for r, x, k in zip(rows.tolist(), (cols + x0).tolist(), keys, strict=True):
         row = out[r]
-        s = styles.get(k)
-        row.segments.append(Segment((" " if blank else UPPER_HALF) * n, style(k) if s is None else s))
+        seg = cache.get(k)
+        if seg is None:
+            n, pair = k & 0xFFFF, k >> 16
+            blank = pair >> 24 == pair & 0xFFFFFF
+            seg = cache[k] = Segment((" " if blank else UPPER_HALF) * n, _style(pair))
+        row.segments.append(seg)
         row.starts.append(x)
     return out
 
