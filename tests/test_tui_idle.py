@@ -51,10 +51,11 @@ def test_incremental_halfblock_frames_equal_full_encodes_and_name_only_changed_c
             changed = (a != b).any(axis=2)
             changed = changed[0::2] | changed[1::2]
             covered = np.zeros_like(changed)
-            for r in got.regions:
-                assert r.height == 1 and changed[r.y, r.x] and changed[r.y, r.x + r.width - 1]
-                covered[r.y, r.x : r.x + r.width] = True
+            for r in got.regions:  # whole rows, each holding a change
+                assert (r.x, r.width, r.height) == (0, image.shape[1], 1) and changed[r.y].any()
+                covered[r.y] = True
             assert not (changed & ~covered).any(), "a changed cell outside the repainted regions"
+            assert covered.any(axis=1).sum() == len(got.regions) == changed.any(axis=1).sum()
             assert got.base is not None
         previous = image
     assert partial >= 10

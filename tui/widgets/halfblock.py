@@ -4,8 +4,11 @@ renderer's (engine.render.terminal.halfblock_runs); here its runs become Segment
 cached Styles.
 
 `HalfblockFrames` encodes a stream of frames for one viewport: only the cells that
-changed since the previous frame are encoded again, and it says which regions changed,
-so the viewport repaints (and the terminal receives) only those."""
+changed since the previous frame are encoded again, and it says which rows changed, so
+the viewport repaints (and the terminal receives) only those. A changed row is repainted
+whole: Textual sends a partly changed row from the widget's left edge anyway, and a whole
+row is the row's own Strip (no crop, no new Strips in the compositor), which is cheaper
+than the bytes it saves to the right of the change."""
 
 from __future__ import annotations
 
@@ -118,15 +121,15 @@ def strips_from_image(image: np.ndarray) -> list[Strip]:
 @dataclass(frozen=True)
 class Encoded:
     strips: list[Strip]
-    regions: tuple[Region, ...] | None  # cells that changed (x, row, width, 1); None: all of them
+    regions: tuple[Region, ...] | None  # the rows that changed, each whole (0, row, width, 1); None: all
     base: list[Strip] | None = None  # the previous frame's strips the regions are relative to
 
 
 class HalfblockFrames:
     """The half-block Strips of one viewport's frames, each encoded against the previous
     one: rows that did not change keep their Strips, changed rows are re-encoded only in
-    the columns that changed (the box around all changes), and the changed span of each
-    row is returned as a region to repaint. Used from one thread (the render thread)."""
+    the columns that changed (the box around all changes), and each changed row is
+    returned as a region to repaint. Used from one thread (the render thread)."""
 
     def __init__(self) -> None:
         self._image: np.ndarray | None = None
@@ -151,10 +154,8 @@ class HalfblockFrames:
         x0, x1 = int(cols[0]), int(cols[-1]) + 1
         r0, r1 = int(rows[0]), int(rows[-1]) + 1
         box = _rows(image[2 * r0 : 2 * r1, x0:x1], x0)
-        firsts = cells[rows].argmax(axis=1).tolist()
-        lasts = (width - cells[rows, ::-1].argmax(axis=1)).tolist()
         strips, regions = list(base), []
-        for r, first, last in zip(rows.tolist(), firsts, lasts, strict=True):
+        for r in rows.tolist():
             old, new = self._rows[r], box[r - r0]
             if x0 > 0:
                 left = old.left_of(x0)
@@ -164,6 +165,6 @@ class HalfblockFrames:
                 new = _Row(new.segments + right.segments, new.starts + right.starts)
             self._rows[r] = new
             strips[r] = Strip(new.segments, width)
-            regions.append(Region(first, r, last - first, 1))
+            regions.append(Region(0, r, width, 1))
         self._strips = strips
         return Encoded(strips, tuple(regions), base)
