@@ -403,3 +403,55 @@ def test_osmesa_is_selectable_and_draws_the_same_picture(service, tmp_path):
     egl = service.render(RenderJob(fr.skeleton, fr.points[60], Camera(distance=3.5), (96, 72), floor=fr.floor))
     assert osmesa.shape == egl.shape
     assert np.abs(osmesa.astype(int) - egl).mean() < 2.0
+
+
+def test_our_forward_pass_draws_what_pyrenders_own_pass_draws(tmp_path):
+    """The renderer draws the avatar scene with its own lean pass (pyrender's programs and
+    buffers, the per-draw lookups done once per scene). In a fresh process (one EGL
+    renderer per process), pictures of several poses, with and without antialiasing and at
+    two sizes, are compared with pyrender's own forward pass over the same posed scene."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    code = (
+        "import sys, numpy as np, engine\n"
+        "import engine.render.renderer as R\n"
+        "from engine.render.frames import avatar_frames\n"
+        "from engine.render.camera import Camera\n"
+        "fr = avatar_frames(engine.load_bvh(sys.argv[1]))\n"
+        "r = R.Renderer((96, 72))\n"
+        "out = []\n"
+        "cases = [((96, 72), False, 0), ((96, 72), False, 60), ((160, 120), True, 30), ((64, 48), False, 90)]\n"
+        "for size, aa, i in cases:\n"
+        "    job = R.RenderJob(fr.skeleton, fr.points[i], Camera(distance=3.5), size, floor=fr.floor, antialias=aa)\n"
+        "    ours = r.render(job)\n"
+        "    scene = r._scene(job.skeleton, job.style)\n"
+        "    R._MSAA_SAMPLES[0] = 4 if aa else 0\n"
+        "    r._offscreen.viewport_width, r._offscreen.viewport_height = size\n"
+        "    theirs, _ = r._offscreen.render(scene.scene, r._pyrender.RenderFlags.FLAT)\n"
+        "    r._pass._scene = None  # pyrender's pass may have changed GL state: prepare again\n"
+        "    r._offscreen._platform.make_current()\n"
+        "    out += [ours, theirs]\n"
+        "np.savez(sys.argv[2], *out)\n"
+    )
+    bvh = SAMPLE_ARCHIVE / "walk" / "walk_02_01.bvh"
+    got = subprocess.run(
+        [sys.executable, "-c", code, str(bvh), str(tmp_path / "p.npz")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    if got.returncode != 0 and "cannot start offscreen OpenGL" in got.stderr:
+        pytest.skip(f"no offscreen OpenGL: {got.stderr[-300:]}")
+    assert got.returncode == 0, got.stderr
+    pictures = np.load(tmp_path / "p.npz")
+    pairs = [(pictures[f"arr_{k}"], pictures[f"arr_{k + 1}"]) for k in range(0, len(pictures.files), 2)]
+    for ours, theirs in pairs:
+        assert ours.shape == theirs.shape and ours.dtype == np.uint8
+        assert len(np.unique(ours.reshape(-1, 3), axis=0)) > 8  # a picture, not a cleared frame
+        differ = (ours != theirs).any(axis=2)
+        # the same picture, up to the order of draws whose depths tie (pyrender's is a set's)
+        assert differ.mean() < 0.002, f"{differ.sum()} of {differ.size} pixels differ"
