@@ -5,7 +5,9 @@ Geometry is built once per skeleton; each frame only the instance matrices chang
 open 8-sided cylinder from parent to child and every joint a low-poly sphere of the
 same radius, so bone + joints read as capsules. All bones are ONE instanced mesh
 (one draw call); the joints another; the ground shadow (bones and joints flattened
-onto the floor along the light) two more, the grid one, and the contact cue one
+onto the floor along the light: one flat colour, so only the outline shows, and the
+shadow's shapes are coarser, 6-sided bones and 20-face joints, a quarter of the
+triangles for the same blob to within a pixel) two more, the grid one, and the contact cue one
 (a ring on the floor under every point within a few centimetres of it: planted feet,
 and foot skating, show at a glance).
 
@@ -53,9 +55,9 @@ def _cylinder(base_rgb, sides: int = 10) -> trimesh.Trimesh:
     return trimesh.Trimesh(vertices=v, faces=faces, vertex_colors=colours, process=False)
 
 
-def _sphere(base_rgb) -> trimesh.Trimesh:
+def _sphere(base_rgb, subdivisions: int = 1) -> trimesh.Trimesh:
     """Unit icosphere; shading baked for a light along local +z."""
-    s = trimesh.creation.icosphere(subdivisions=1, radius=1.0)
+    s = trimesh.creation.icosphere(subdivisions=subdivisions, radius=1.0)
     return trimesh.Trimesh(
         vertices=s.vertices, faces=s.faces, vertex_colors=_shade(base_rgb, s.vertices[:, 2]), process=False
     )
@@ -222,10 +224,10 @@ class AvatarScene:
             self._grid_node = self.scene.add(pyrender.Mesh([prim]))
             self.draw_order.append(self._grid_node)
         self._shadow_meshes = []
-        if style.show_shadow:
+        if style.show_shadow:  # coarser shapes: flattened to one colour, only the outline shows
             self._shadow_meshes = [
-                _unlit_mesh(_cylinder(style.shadow), style.shadow, np.repeat(eye[None], nb, 0)),
-                _unlit_mesh(_sphere(style.shadow), style.shadow, np.repeat(eye[None], n, 0)),
+                _unlit_mesh(_cylinder(style.shadow, 6), style.shadow, np.repeat(eye[None], nb, 0)),
+                _unlit_mesh(_sphere(style.shadow, 0), style.shadow, np.repeat(eye[None], n, 0)),
             ]
             for m in self._shadow_meshes:
                 self.draw_order.append(self.scene.add(m))
