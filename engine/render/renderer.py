@@ -185,8 +185,10 @@ class _ForwardPass:
                 )
         self._scene, self._draws = avatar_scene, draws
 
-    def render(self, r, avatar_scene, width: int, height: int) -> np.ndarray:
-        """The colour picture of `avatar_scene` (already posed) through pyrender renderer `r`."""
+    def render(self, r, avatar_scene, width: int, height: int, samples: int) -> np.ndarray:
+        """The colour picture of `avatar_scene` (already posed) through pyrender renderer `r`,
+        whose framebuffer has `samples` samples a pixel (0: none, read as it is; else resolved
+        first)."""
         import ctypes
 
         from OpenGL import GL
@@ -235,8 +237,13 @@ class _ForwardPass:
         GL.glBindVertexArray(0)
         GL.glUseProgram(0)
         GL.glFlush()
-        color, _ = r._read_main_framebuffer(scene, self._pyrender.RenderFlags.FLAT)
-        return color
+        if samples:
+            color, _ = r._read_main_framebuffer(scene, self._pyrender.RenderFlags.FLAT)
+            return color
+        # no multisampling: the picture is read from where it was drawn (no resolving copy)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, r._main_fb_ms)
+        buf = GL.glReadPixels(0, 0, width, height, GL.GL_RGB, GL.GL_UNSIGNED_BYTE)
+        return np.frombuffer(buf, dtype=np.uint8).reshape(height, width, 3)[::-1].copy()
 
 
 class Renderer:
@@ -316,7 +323,7 @@ class Renderer:
         with _MSAA_LOCK:  # the switch is process-wide: hold it while pyrender may make a framebuffer
             _MSAA_SAMPLES[0] = samples
             if off._renderer is not None and off._platform.supports_framebuffers():
-                color = self._pass.render(off._renderer, scene, w, h)
+                color = self._pass.render(off._renderer, scene, w, h, samples)
             else:  # OSMesa draws into its window buffer: pyrender's own pass
                 color, _ = off.render(scene.scene, self._pyrender.RenderFlags.FLAT)
         self.frames_rendered += 1
