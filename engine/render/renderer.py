@@ -185,10 +185,11 @@ class _ForwardPass:
                 )
         self._scene, self._draws = avatar_scene, draws
 
-    def render(self, r, avatar_scene, width: int, height: int, samples: int) -> np.ndarray:
+    def render(self, r, avatar_scene, width: int, height: int, samples: int, counts: dict[int, int]) -> np.ndarray:
         """The colour picture of `avatar_scene` (already posed) through pyrender renderer `r`,
         whose framebuffer has `samples` samples a pixel (0: none, read as it is; else resolved
-        first)."""
+        first). `counts`: id(primitive) -> how many of its instances to draw (the rest are
+        zero matrices that draw nothing; pyrender's pass draws them all)."""
         import ctypes
 
         from OpenGL import GL
@@ -220,6 +221,9 @@ class _ForwardPass:
         P = _f32(cam.camera.get_projection_matrix(width=width, height=height))
         program = None
         for d in self._draws:
+            n = counts.get(id(d.primitive), 1)
+            if n == 0:
+                continue
             if d.program != program:
                 program = d.program
                 GL.glUseProgram(program)
@@ -229,7 +233,6 @@ class _ForwardPass:
             if d.loc_colour >= 0:
                 GL.glUniform4fv(d.loc_colour, 1, _f32(d.colour))
             GL.glBindVertexArray(d.vao)
-            n = len(d.primitive.poses) if d.primitive.poses is not None else 1
             if d.indexed:
                 GL.glDrawElementsInstanced(d.mode, d.count, GL.GL_UNSIGNED_INT, ctypes.c_void_p(0), n)
             else:
@@ -313,8 +316,10 @@ class Renderer:
             if off._renderer is not None:
                 off._renderer._delete_main_framebuffer()  # remade with the new sample count
         # camera first: it places the key light the instances turn towards
-        for prim, mats in scene.instance_poses(points, job.highlight):
+        counts = {}
+        for prim, mats, count in scene.instance_poses(points, job.highlight):
             prim.poses = mats
+            counts[id(prim)] = count
             if prim._in_context():
                 data = np.ascontiguousarray(np.transpose(prim.poses, (0, 2, 1)), dtype=np.float32)
                 GL.glBindBuffer(GL.GL_ARRAY_BUFFER, prim._buffers[1])
@@ -323,7 +328,7 @@ class Renderer:
         with _MSAA_LOCK:  # the switch is process-wide: hold it while pyrender may make a framebuffer
             _MSAA_SAMPLES[0] = samples
             if off._renderer is not None and off._platform.supports_framebuffers():
-                color = self._pass.render(off._renderer, scene, w, h, samples)
+                color = self._pass.render(off._renderer, scene, w, h, samples, counts)
             else:  # OSMesa draws into its window buffer: pyrender's own pass
                 color, _ = off.render(scene.scene, self._pyrender.RenderFlags.FLAT)
         self.frames_rendered += 1

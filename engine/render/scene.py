@@ -140,18 +140,20 @@ def _ring(sides: int = 16, inner: float = 0.6) -> trimesh.Trimesh:
     return trimesh.Trimesh(vertices=v, faces=faces, process=False)
 
 
-def contact_matrices(points: np.ndarray, floor: float, height: float, radius: float) -> np.ndarray:
-    """(N, 4, 4): a ring on the floor under each point within `height` of it, else nothing
-    (a zero matrix: the instance collapses to a point and draws no pixels)."""
-    near = points[:, 1] - floor < height
+def contact_matrices(points: np.ndarray, floor: float, height: float, radius: float) -> tuple[np.ndarray, int]:
+    """(N, 4, 4) and K: a ring on the floor under each of the K points within `height` of it
+    (in point order, first), then zero matrices (an instance that collapses to a point and
+    draws no pixels). Only the first K need drawing: most points are off the floor."""
+    p = points[points[:, 1] - floor < height]
     m = np.zeros((len(points), 4, 4))
-    m[near, 0, 0] = m[near, 2, 2] = radius
-    m[near, 1, 1] = 1.0
-    m[near, 0, 3] = points[near, 0]
-    m[near, 1, 3] = floor + 3e-3
-    m[near, 2, 3] = points[near, 2]
-    m[near, 3, 3] = 1.0
-    return m
+    k = len(p)
+    m[:k, 0, 0] = m[:k, 2, 2] = radius
+    m[:k, 1, 1] = 1.0
+    m[:k, 0, 3] = p[:, 0]
+    m[:k, 1, 3] = floor + 3e-3
+    m[:k, 2, 3] = p[:, 2]
+    m[:k, 3, 3] = 1.0
+    return m, k
 
 
 def shadow_projection(floor: float, light_direction) -> np.ndarray:
@@ -264,33 +266,34 @@ class AvatarScene:
 
     def instance_poses(
         self, points: np.ndarray, highlight: int | None = None
-    ) -> list[tuple[pyrender.Primitive, np.ndarray]]:
-        """(primitive, new instance matrices) pairs for one frame's points (N, 3), metres;
-        point `highlight`, if given, gets a larger sphere in the highlight colour."""
+    ) -> list[tuple[pyrender.Primitive, np.ndarray, int]]:
+        """(primitive, new instance matrices, how many of them to draw) for one frame's
+        points (N, 3), metres; point `highlight`, if given, gets a larger sphere in the
+        highlight colour. The matrices keep their count from frame to frame (the instance
+        buffers' size); past the count to draw they are zero (nothing to see)."""
         s = self.style
         bones = (
             bone_matrices(points, self.bones, s.bone_radius, self._to_light) if len(self.bones) else np.zeros((1, 4, 4))
         )
         joints = joint_matrices(points, s.joint_radius, self._to_light)
-        out = [(self._bone_mesh.primitives[0], bones), (self._joint_mesh.primitives[0], joints)]
+        out = [
+            (self._bone_mesh.primitives[0], bones, len(bones)),
+            (self._joint_mesh.primitives[0], joints, len(joints)),
+        ]
         if highlight is not None and 0 <= highlight < len(points):
-            mark = joint_matrices(points[[highlight]], 2.2 * s.joint_radius, self._to_light)
+            mark, marks = joint_matrices(points[[highlight]], 2.2 * s.joint_radius, self._to_light), 1
         else:
-            mark = np.zeros((1, 4, 4))  # scaled to nothing
+            mark, marks = np.zeros((1, 4, 4)), 0  # scaled to nothing
             mark[0, 3, 3] = 1.0
-        out.append((self._highlight_mesh.primitives[0], mark))
+        out.append((self._highlight_mesh.primitives[0], mark, marks))
         if self._shadow_meshes:
             out += [
-                (self._shadow_meshes[0].primitives[0], self._shadow @ bones),
-                (self._shadow_meshes[1].primitives[0], self._shadow @ joints),
+                (self._shadow_meshes[0].primitives[0], self._shadow @ bones, len(bones)),
+                (self._shadow_meshes[1].primitives[0], self._shadow @ joints, len(joints)),
             ]
         if self._contact_mesh is not None:
-            out.append(
-                (
-                    self._contact_mesh.primitives[0],
-                    contact_matrices(points, self.floor, s.contact_height, s.contact_radius),
-                )
-            )
+            rings, near = contact_matrices(points, self.floor, s.contact_height, s.contact_radius)
+            out.append((self._contact_mesh.primitives[0], rings, near))
         return out
 
     def set_camera(self, pose: np.ndarray, fov_y_deg: float, znear: float, zfar: float, aspect: float) -> None:
