@@ -9,9 +9,8 @@ quantizing and the LZW coding.
 
 from __future__ import annotations
 
-import contextlib
-import queue
-import threading
+import collections
+from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +26,8 @@ from .spec import Style
 DEFAULT_GIF_FPS = 30.0
 #: Frames rendered first to choose the shared palette from.
 PALETTE_SAMPLES = 8
+#: Frames asked of the render thread ahead of the one being encoded.
+FRAMES_IN_FLIGHT = 4
 #: GIF stores a frame's delay in centiseconds, in 16 bits.
 MAX_DELAY_MS = 655_350
 
@@ -202,37 +203,33 @@ def render_gif(
     palette = shared_palette(list(first.values()), style)
     delays = gif_durations_ms(len(idx), motion.frame_time * stride)
 
-    # the render thread draws frame k+1 while this thread encodes frame k
-    images: queue.Queue = queue.Queue(maxsize=4)
-    stop = threading.Event()
+    # a few frames in flight: the render thread draws the next ones back to back while this
+    # thread encodes (no hand-off between the two per frame, which under the GIL left the
+    # render thread idle)
+    futures: collections.deque[Future] = collections.deque()
+    upcoming = iter(idx)
 
-    def produce() -> None:
-        try:
-            for i in idx:
-                if stop.is_set():
-                    return
-                images.put(first.pop(i) if i in first else service.render(job(i)))
-            images.put(None)
-        except BaseException as exc:  # noqa: BLE001 - handed to the encoding thread
-            images.put(exc)
+    def ahead() -> None:
+        while len(futures) < FRAMES_IN_FLIGHT and (i := next(upcoming, None)) is not None:
+            if i in first:
+                done: Future = Future()
+                done.set_result(first.pop(i))
+                futures.append(done)
+            else:
+                futures.append(service.render_async(job(i)))
 
-    producer = threading.Thread(target=produce, name="avatar-gif-frames", daemon=True)
-    producer.start()
     try:
         with open(Path(out_path), "wb") as fp:
             writer = GifWriter(fp, palette, loop)
+            ahead()
             for k in range(len(idx)):
-                item = images.get()
-                if isinstance(item, BaseException):
-                    raise item
-                writer.add(item, delays[k])
+                image = futures.popleft().result(timeout=60.0)
+                ahead()
+                writer.add(image, delays[k])
                 if progress is not None:
                     progress((k + 1) / len(idx), f"frame {k + 1} of {len(idx)}")
             writer.close()
     finally:
-        stop.set()
-        while producer.is_alive():  # unblock a producer waiting on a full queue
-            with contextlib.suppress(queue.Empty):
-                images.get(timeout=0.05)
-        producer.join()
+        for fut in futures:  # an error or an interrupt: the frames not yet drawn are not drawn
+            fut.cancel()
     return writer.frames

@@ -6,7 +6,8 @@ EGL allows one renderer per process, used from one thread. So:
   Use it directly in single-threaded programs (benchmarks).
 * `RenderThread` owns a Renderer on its own thread. `submit(job)` never blocks and
   keeps a queue of ONE pending job: a newer job replaces a stale one (counted as
-  dropped). `render(job)` waits for a picture (thumbnails, GIFs, tests).
+  dropped). `render(job)` waits for a picture (thumbnails, tests); `render_async(job)`
+  returns its Future, so a GIF keeps a few frames in flight.
 * `render_service()` is the process's one RenderThread, made on first use. Every
   part of avatar that draws goes through it, so no process ever makes two.
 
@@ -351,6 +352,7 @@ class RenderThread:
                  THREAD, and is kept as `latest()`.
     render(job)  blocks until that job's picture is ready and returns it; such
                  requests are never dropped and go before a pending submit.
+    render_async(job)  the same request, returning its Future at once (jobs run in order).
     """
 
     def __init__(
@@ -432,13 +434,18 @@ class RenderThread:
             self._cond.notify()
 
     def render(self, job: RenderJob, timeout: float | None = 60.0) -> np.ndarray:
+        return self.render_async(job).result(timeout)
+
+    def render_async(self, job: RenderJob) -> Future:
+        """Queue `job` behind the other waited-for jobs and return its Future at once: a caller
+        that keeps a few in flight (a GIF) keeps the render thread busy without waiting on it."""
         fut: Future = Future()
         with self._cond:
             if self._closed:
                 raise RenderError("render thread closed")
             self._sync.append((job, fut))
             self._cond.notify()
-        return fut.result(timeout)
+        return fut
 
     def latest(self) -> tuple[np.ndarray, RenderJob] | None:
         with self._cond:
