@@ -7,13 +7,18 @@ frames quantized without dithering and streamed to the file as the render thread
 them, only the rectangle that changed. The two are timed alternately, twice each; the
 ratio is of the medians. Also the encoding alone, on the same rendered frames.
 
-    .venv/bin/python bench/gif.py [--frames 600] [--repeats 2]
+With `--against REV` the old writer also runs on the renderer of git revision REV's tree
+and this tree's writer on this tree's, each in a fresh process, alternately: the time a
+person saw before (e.g. REV = the commit before the work) against now, in the same run.
+
+    .venv/bin/python bench/gif.py [--frames 600] [--repeats 2] [--against REV]
 """
 
 from __future__ import annotations
 
 import argparse
 import io
+import json
 import os
 import statistics
 import sys
@@ -22,7 +27,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+# --engine-from TREE (one timed run in a fresh process, for --against): that tree's engine
+ENGINE_FROM = sys.argv[sys.argv.index("--engine-from") + 1] if "--engine-from" in sys.argv else str(ROOT)
+sys.path.insert(0, ENGINE_FROM)
 
 import engine  # noqa: E402
 from engine.render import gif  # noqa: E402
@@ -84,11 +91,52 @@ def timed(fn):
     return time.perf_counter() - t, time.process_time() - c, out
 
 
+def single(which: str, frames: int) -> None:
+    """One timed run of the old writer or this tree's, after a warm-up; prints wall and CPU."""
+    m = engine.load_bvh(CLIP)
+    gif.render_gif(m, os.devnull, (64, 48), slice(0, 4), 1)
+    fn = old_render_gif if which == "before" else gif.render_gif
+    with tempfile.TemporaryDirectory() as tmp:
+        wall, cpu, _ = timed(lambda: fn(m, Path(tmp) / "x.gif", (320, 240), slice(0, frames), 1))
+    print(json.dumps({"wall": wall, "cpu": cpu}))
+
+
+def against(rev: str, frames: int, repeats: int) -> None:
+    """The old writer on REV's renderer against this tree's writer, fresh processes, alternately."""
+    import subprocess
+
+    runs: dict[str, list[dict]] = {"before": [], "now": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        tree = Path(tmp) / "before"
+        tree.mkdir()
+        data = subprocess.run(["git", "-C", str(ROOT), "archive", rev], capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(tree)], input=data, check=True)
+        for _ in range(repeats):
+            for which, src in (("before", tree), ("now", ROOT)):
+                cmd = [sys.executable, __file__, "--single", which, "--engine-from", str(src), "--frames", str(frames)]
+                out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+                got = json.loads(out.strip().splitlines()[-1])
+                runs[which].append(got)
+                print(
+                    f"  {which:>6} ({rev if which == 'before' else 'this tree'}): {got['wall']:6.2f} s wall, "
+                    f"{got['cpu']:6.2f} s CPU   (load {os.getloadavg()[0]:.1f})"
+                )
+    b, n = (statistics.median(r["wall"] for r in runs[k]) for k in ("before", "now"))
+    cb, cn = (statistics.median(r["cpu"] for r in runs[k]) for k in ("before", "now"))
+    print(f"against {rev}, wall: now/before = {n / b:.3f} ({b:.2f} s -> {n:.2f} s); CPU {cn / cb:.3f}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=600)
     ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--against", metavar="REV", help="also: the old writer on REV's renderer, in fresh processes")
+    ap.add_argument("--single", choices=("before", "now"), help=argparse.SUPPRESS)
+    ap.add_argument("--engine-from", help=argparse.SUPPRESS)
     a = ap.parse_args()
+    if a.single:
+        single(a.single, a.frames)
+        return 0
     m = engine.load_bvh(CLIP)
     size, frames = (320, 240), slice(0, a.frames)
     gif.render_gif(m, os.devnull, (64, 48), slice(0, 4), 1)  # start the renderer, compile shaders
@@ -122,6 +170,8 @@ def main() -> int:
         f"encoding alone (same {len(rgb)} frames): now/before = {tn / tb:.3f} ({tb:.2f} s -> {tn:.2f} s; "
         f"{len(b) / 1e6:.2f} MB -> {len(n) / 1e6:.2f} MB)"
     )
+    if a.against:
+        against(a.against, a.frames, a.repeats)
     return 0
 
 
