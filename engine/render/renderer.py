@@ -18,6 +18,7 @@ buffers with glBufferSubData (no mesh re-upload).
 from __future__ import annotations
 
 import collections
+import ctypes
 import threading
 from collections.abc import Callable
 from concurrent.futures import Future
@@ -115,6 +116,9 @@ def _install_colour_only_readback(pyrender_renderer_module) -> None:
     mod._avatar_colour_only = True
 
 
+_FLOAT_P = ctypes.POINTER(ctypes.c_float)
+
+
 def _f32(a) -> Any:
     """A contiguous float32 array, as PyOpenGL takes it (its stubs know no ndarray)."""
     return np.ascontiguousarray(a, np.float32)
@@ -191,8 +195,6 @@ class _ForwardPass:
         whose framebuffer has `samples` samples a pixel (0: none, read as it is; else resolved
         first). `counts`: id(primitive) -> how many of its instances to draw (the rest are
         zero matrices that draw nothing; pyrender's pass draws them all)."""
-        import ctypes
-
         from OpenGL import GL
 
         if avatar_scene is not self._scene or any(not d.primitive._in_context() for d in self._draws):
@@ -218,6 +220,10 @@ class _ForwardPass:
         GL.glCullFace(GL.GL_BACK)
         GL.glDisable(GL.GL_PROGRAM_POINT_SIZE)
         cam = scene.main_camera_node
+        # the uniforms through PyOpenGL's raw entry points with ctypes pointers (its wrappers
+        # convert every array: ~4 us a call)
+        from OpenGL.raw.GL.VERSION.GL_2_0 import glUniform4fv, glUniformMatrix4fv
+
         V = _f32(np.linalg.inv(scene.get_pose(cam)))
         P = _f32(cam.camera.get_projection_matrix(width=width, height=height))
         program = None
@@ -228,11 +234,12 @@ class _ForwardPass:
             if d.program != program:
                 program = d.program
                 GL.glUseProgram(program)
-                GL.glUniformMatrix4fv(d.loc_v, 1, GL.GL_TRUE, V)
-                GL.glUniformMatrix4fv(d.loc_p, 1, GL.GL_TRUE, P)
-            GL.glUniformMatrix4fv(d.loc_m, 1, GL.GL_TRUE, _f32(scene.get_pose(d.node)))
+                glUniformMatrix4fv(d.loc_v, 1, GL.GL_TRUE, V.ctypes.data_as(_FLOAT_P))
+                glUniformMatrix4fv(d.loc_p, 1, GL.GL_TRUE, P.ctypes.data_as(_FLOAT_P))
+            M = _f32(d.node.matrix)  # every mesh node is a child of the scene's root: its pose
+            glUniformMatrix4fv(d.loc_m, 1, GL.GL_TRUE, M.ctypes.data_as(_FLOAT_P))
             if d.loc_colour >= 0:
-                GL.glUniform4fv(d.loc_colour, 1, _f32(d.colour))
+                glUniform4fv(d.loc_colour, 1, d.colour.ctypes.data_as(_FLOAT_P))
             GL.glBindVertexArray(d.vao)
             if d.indexed:
                 GL.glDrawElementsInstanced(d.mode, d.count, GL.GL_UNSIGNED_INT, ctypes.c_void_p(0), n)
@@ -297,6 +304,7 @@ class Renderer:
         """The picture for `job`: (height, width, 3) uint8, row 0 at the top."""
         self._check_thread()
         from OpenGL import GL
+        from OpenGL.raw.GL.VERSION.GL_1_5 import glBufferSubData
 
         w, h = int(job.size[0]), int(job.size[1])
         if w < 1 or h < 1:
@@ -324,7 +332,7 @@ class Renderer:
             if prim._in_context():
                 data = np.ascontiguousarray(np.transpose(prim.poses, (0, 2, 1)), dtype=np.float32)
                 GL.glBindBuffer(GL.GL_ARRAY_BUFFER, prim._buffers[1])
-                GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, data.nbytes, data)
+                glBufferSubData(GL.GL_ARRAY_BUFFER, 0, data.nbytes, ctypes.c_void_p(data.ctypes.data))
         GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
         with _MSAA_LOCK:  # the switch is process-wide: hold it while pyrender may make a framebuffer
             _MSAA_SAMPLES[0] = samples
