@@ -100,3 +100,40 @@ def test_render_gif_shows_a_progress_bar_on_a_terminal_and_the_gif_reads_back(tm
     assert stdout.startswith(f"wrote {out}: 75 frames, 80x60")
     assert Image.open(out).n_frames == 75  # 149 frames, every 2nd
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.gif"]
+
+
+def test_render_gif_frames_are_the_rendered_frames_in_order_at_the_size_asked(tmp_path):
+    """render_gif asks the render thread for frames ahead of the one it encodes: the file's
+    frames are still the clip's frames, in order, each at the size asked and showing the
+    avatar (each decodes nearest to the renderer's own picture of that frame)."""
+    import engine
+    from engine.render.camera import Camera, camera_fit
+    from engine.render.frames import avatar_frames
+    from engine.render.gif import render_gif
+    from engine.render.renderer import RenderError, RenderJob, render_service
+
+    try:
+        service = render_service()
+    except RenderError as exc:
+        pytest.skip(f"EGL cannot initialise here: {exc}")
+    motion = engine.load_bvh(SAMPLE_ARCHIVE / "walk" / "walk_02_01.bvh")
+    fr = avatar_frames(motion)
+    idx = list(range(0, 120, 8))  # 15 frames, each pose different
+    size = (96, 72)
+    cam = camera_fit(fr.points[idx], Camera(), *size)
+    out = tmp_path / "walk.gif"
+    assert render_gif(motion, out, size=size, frames=slice(0, 120), stride=8, camera=cam) == len(idx)
+    direct = [
+        service.render(RenderJob(fr.skeleton, fr.points[i], cam, size, floor=fr.floor, antialias=True)).astype(float)
+        for i in idx
+    ]
+    im = Image.open(out)
+    assert im.n_frames == len(idx)
+    background = np.array((38, 42, 52), float)
+    for k in range(len(idx)):
+        im.seek(k)
+        assert im.size == size
+        got = np.asarray(im.convert("RGB"), float)
+        assert (np.abs(got - background).sum(axis=2) > 60).mean() > 0.01  # the avatar, not an empty floor
+        errors = [np.abs(got - d).mean() for d in direct]
+        assert int(np.argmin(errors)) == k and errors[k] < 1.0, (k, errors)
