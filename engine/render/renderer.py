@@ -6,7 +6,8 @@ EGL allows one renderer per process, used from one thread. So:
   Use it directly in single-threaded programs (benchmarks).
 * `RenderThread` owns a Renderer on its own thread. `submit(job)` never blocks and
   keeps a queue of ONE pending job: a newer job replaces a stale one (counted as
-  dropped). `render(job)` waits for a picture (thumbnails, GIFs, tests).
+  dropped). `render(job)` waits for a picture (thumbnails, tests); `render_async(job)`
+  returns its Future, so a GIF keeps a few frames in flight.
 * `render_service()` is the process's one RenderThread, made on first use. Every
   part of avatar that draws goes through it, so no process ever makes two.
 
@@ -17,6 +18,7 @@ buffers with glBufferSubData (no mesh re-upload).
 from __future__ import annotations
 
 import collections
+import ctypes
 import threading
 from collections.abc import Callable
 from concurrent.futures import Future
@@ -114,6 +116,147 @@ def _install_colour_only_readback(pyrender_renderer_module) -> None:
     mod._avatar_colour_only = True
 
 
+_FLOAT_P = ctypes.POINTER(ctypes.c_float)
+
+
+def _f32(a) -> Any:
+    """A contiguous float32 array, as PyOpenGL takes it (its stubs know no ndarray)."""
+    return np.ascontiguousarray(a, np.float32)
+
+
+@dataclass(frozen=True)
+class _Draw:
+    """One mesh node's draw call, with everything pyrender looks up per frame resolved once."""
+
+    node: Any
+    primitive: Any
+    program: int  # GL program id
+    loc_m: int
+    loc_v: int
+    loc_p: int
+    loc_colour: int  # material.base_color_factor, or -1
+    colour: np.ndarray  # (4,) float32
+    vao: int
+    mode: int
+    count: int
+    indexed: bool
+
+
+class _ForwardPass:
+    """pyrender's forward pass for an AvatarScene, FLAT shading, without its per-draw cost.
+
+    pyrender (renderer.py, `_forward_pass`) looks up the shader program, every uniform's
+    location and the material's state for each primitive of each frame, through PyOpenGL's
+    wrappers: about 2.5 ms a frame here, most of a terminal frame's render. This pass
+    resolves those once per scene (pyrender still makes the meshes, buffers and programs:
+    `_update_context`, `_get_primitive_program`) and draws in the scene's `draw_order`
+    with the same programs, matrices and GL state, so the picture is pyrender's."""
+
+    def __init__(self, pyrender_module) -> None:
+        self._pyrender = pyrender_module
+        self._scene = None
+        self._draws: list[_Draw] = []
+
+    def _prepare(self, r, avatar_scene) -> None:
+        from OpenGL import GL
+        from pyrender.constants import ProgramFlags
+
+        flags = self._pyrender.RenderFlags.FLAT | self._pyrender.RenderFlags.OFFSCREEN
+        r._update_context(avatar_scene.scene, flags)  # uploads this scene's meshes (and drops others')
+        draws = []
+        for node in avatar_scene.draw_order:
+            for prim in node.mesh.primitives:
+                program = r._get_primitive_program(prim, flags, ProgramFlags.USE_MATERIAL)
+                pid = int(program._program_id)
+
+                def loc(name: str, pid=pid) -> int:
+                    return int(GL.glGetUniformLocation(pid, name))
+
+                draws.append(
+                    _Draw(
+                        node,
+                        prim,
+                        pid,
+                        loc("M"),
+                        loc("V"),
+                        loc("P"),
+                        loc("material.base_color_factor"),
+                        np.asarray(prim.material.baseColorFactor, np.float32),
+                        int(prim._vaid),
+                        int(prim.mode),
+                        int(prim.indices.size if prim.indices is not None else len(prim.positions)),
+                        prim.indices is not None,
+                    )
+                )
+        self._scene, self._draws = avatar_scene, draws
+
+    def render(self, r, avatar_scene, width: int, height: int, samples: int, counts: dict[int, int]) -> np.ndarray:
+        """The colour picture of `avatar_scene` (already posed) through pyrender renderer `r`,
+        whose framebuffer has `samples` samples a pixel (0: none, read as it is; else resolved
+        first). `counts`: id(primitive) -> how many of its instances to draw (the rest are
+        zero matrices that draw nothing; pyrender's pass draws them all)."""
+        from OpenGL import GL
+
+        if avatar_scene is not self._scene or any(not d.primitive._in_context() for d in self._draws):
+            self._prepare(r, avatar_scene)
+        scene = avatar_scene.scene
+        r.viewport_width, r.viewport_height = width, height
+        r._configure_main_framebuffer()
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, r._main_fb_ms)
+        GL.glViewport(0, 0, width, height)
+        GL.glEnable(GL.GL_DEPTH_TEST)
+        GL.glDepthMask(GL.GL_TRUE)
+        GL.glDepthFunc(GL.GL_LESS)
+        GL.glDepthRange(0.0, 1.0)
+        GL.glClearColor(*scene.bg_color)
+        GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
+        GL.glEnable(GL.GL_MULTISAMPLE)
+        # the material state pyrender sets per draw, the same for every draw here (opaque,
+        # one-sided, filled, no textures, no point sprites)
+        GL.glEnable(GL.GL_BLEND)
+        GL.glBlendFunc(GL.GL_ONE, GL.GL_ZERO)
+        GL.glPolygonMode(GL.GL_FRONT_AND_BACK, GL.GL_FILL)
+        GL.glEnable(GL.GL_CULL_FACE)
+        GL.glCullFace(GL.GL_BACK)
+        GL.glDisable(GL.GL_PROGRAM_POINT_SIZE)
+        cam = scene.main_camera_node
+        # the uniforms through PyOpenGL's raw entry points with ctypes pointers (its wrappers
+        # convert every array: ~4 us a call)
+        from OpenGL.raw.GL.VERSION.GL_2_0 import glUniform4fv, glUniformMatrix4fv
+
+        V = _f32(np.linalg.inv(scene.get_pose(cam)))
+        P = _f32(cam.camera.get_projection_matrix(width=width, height=height))
+        program = None
+        for d in self._draws:
+            n = counts.get(id(d.primitive), 1)
+            if n == 0:
+                continue
+            if d.program != program:
+                program = d.program
+                GL.glUseProgram(program)
+                glUniformMatrix4fv(d.loc_v, 1, GL.GL_TRUE, V.ctypes.data_as(_FLOAT_P))
+                glUniformMatrix4fv(d.loc_p, 1, GL.GL_TRUE, P.ctypes.data_as(_FLOAT_P))
+            M = _f32(d.node.matrix)  # every mesh node is a child of the scene's root: its pose
+            glUniformMatrix4fv(d.loc_m, 1, GL.GL_TRUE, M.ctypes.data_as(_FLOAT_P))
+            if d.loc_colour >= 0:
+                glUniform4fv(d.loc_colour, 1, d.colour.ctypes.data_as(_FLOAT_P))
+            GL.glBindVertexArray(d.vao)
+            if d.indexed:
+                GL.glDrawElementsInstanced(d.mode, d.count, GL.GL_UNSIGNED_INT, ctypes.c_void_p(0), n)
+            else:
+                GL.glDrawArraysInstanced(d.mode, 0, d.count, n)
+        GL.glBindVertexArray(0)
+        GL.glUseProgram(0)
+        GL.glFlush()
+        if samples:
+            color, _ = r._read_main_framebuffer(scene, self._pyrender.RenderFlags.FLAT)
+            return color
+        # no multisampling: the picture is read from where it was drawn (no resolving copy)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, r._main_fb_ms)
+        buf = GL.glReadPixels(0, 0, width, height, GL.GL_RGB, GL.GL_UNSIGNED_BYTE)
+        return np.frombuffer(buf, dtype=np.uint8).reshape(height, width, 3)[::-1].copy()
+
+
 class Renderer:
     """pyrender's OffscreenRenderer plus a cache of scenes (one per skeleton and style)."""
 
@@ -137,6 +280,7 @@ class Renderer:
             ) from exc
         self._scenes: collections.OrderedDict = collections.OrderedDict()
         self._samples = 4  # pyrender's own default, until the first job says otherwise
+        self._pass = _ForwardPass(self._pyrender)
         self.frames_rendered = 0
 
     def _check_thread(self) -> None:
@@ -160,6 +304,7 @@ class Renderer:
         """The picture for `job`: (height, width, 3) uint8, row 0 at the top."""
         self._check_thread()
         from OpenGL import GL
+        from OpenGL.raw.GL.VERSION.GL_1_5 import glBufferSubData
 
         w, h = int(job.size[0]), int(job.size[1])
         if w < 1 or h < 1:
@@ -180,16 +325,21 @@ class Renderer:
             if off._renderer is not None:
                 off._renderer._delete_main_framebuffer()  # remade with the new sample count
         # camera first: it places the key light the instances turn towards
-        for prim, mats in scene.instance_poses(points, job.highlight):
+        counts = {}
+        for prim, mats, count in scene.instance_poses(points, job.highlight):
             prim.poses = mats
+            counts[id(prim)] = count
             if prim._in_context():
                 data = np.ascontiguousarray(np.transpose(prim.poses, (0, 2, 1)), dtype=np.float32)
                 GL.glBindBuffer(GL.GL_ARRAY_BUFFER, prim._buffers[1])
-                GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, data.nbytes, data)
+                glBufferSubData(GL.GL_ARRAY_BUFFER, 0, data.nbytes, ctypes.c_void_p(data.ctypes.data))
         GL.glBindBuffer(GL.GL_ARRAY_BUFFER, 0)
         with _MSAA_LOCK:  # the switch is process-wide: hold it while pyrender may make a framebuffer
             _MSAA_SAMPLES[0] = samples
-            color, _ = off.render(scene.scene, self._pyrender.RenderFlags.FLAT)
+            if off._renderer is not None and off._platform.supports_framebuffers():
+                color = self._pass.render(off._renderer, scene, w, h, samples, counts)
+            else:  # OSMesa draws into its window buffer: pyrender's own pass
+                color, _ = off.render(scene.scene, self._pyrender.RenderFlags.FLAT)
         self.frames_rendered += 1
         return color
 
@@ -210,6 +360,7 @@ class RenderThread:
                  THREAD, and is kept as `latest()`.
     render(job)  blocks until that job's picture is ready and returns it; such
                  requests are never dropped and go before a pending submit.
+    render_async(job)  the same request, returning its Future at once (jobs run in order).
     """
 
     def __init__(
@@ -291,13 +442,18 @@ class RenderThread:
             self._cond.notify()
 
     def render(self, job: RenderJob, timeout: float | None = 60.0) -> np.ndarray:
+        return self.render_async(job).result(timeout)
+
+    def render_async(self, job: RenderJob) -> Future:
+        """Queue `job` behind the other waited-for jobs and return its Future at once: a caller
+        that keeps a few in flight (a GIF) keeps the render thread busy without waiting on it."""
         fut: Future = Future()
         with self._cond:
             if self._closed:
                 raise RenderError("render thread closed")
             self._sync.append((job, fut))
             self._cond.notify()
-        return fut.result(timeout)
+        return fut
 
     def latest(self) -> tuple[np.ndarray, RenderJob] | None:
         with self._cond:
