@@ -171,7 +171,15 @@ class Display:
         args += ["-o", "window_padding_width=0", "-o", "placement_strategy=top-left"]
         if remote is not None:
             args += ["-o", "allow_remote_control=yes", "--listen-on", f"unix:{remote}"]
-        return self.start([*args, *self._logged(command, log_stderr)], LIBGL_ALWAYS_SOFTWARE="1", **env)
+        for attempt in range(3):
+            p = self.start([*args, *self._logged(command, log_stderr)], LIBGL_ALWAYS_SOFTWARE="1", **env)
+            # GLFW opens the display first thing; once in a while (1 run in ~3 of the suite) it
+            # cannot, on a server that xwd reaches at the same moment: start it again then
+            wait_for(lambda p=p: p.poll() is not None, 1.0, 0.05)
+            if p.poll() is None or "Failed to open display" not in self.log_tail() or attempt == 2:
+                return p
+            self.procs.remove(p)
+        raise AssertionError("unreachable")
 
     def log_tail(self, n: int = 2000) -> str:
         if not self.log or not self.log.is_file():
