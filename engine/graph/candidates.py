@@ -34,7 +34,7 @@ import numpy as np
 
 from . import motion_graph
 from .distances import augment, blas_threads, clip_layout, nonzero_2d
-from .pruning import Candidates
+from .pruning import Candidates, cap_per_frame
 
 METHODS = ("exact", "ann", "auto")
 #: method "auto" uses ANN from this many frames on (the exact build is quadratic: ~40 s at
@@ -185,12 +185,9 @@ def block_minima(L, R, rows, cols, first, last, dmax, per_frame=0):
     own = ra[n + 1] != ca[m + 1]
     n, m = n[own], m[own]
     s = C[n, m]
-    if per_frame > 0 and len(n):  # each row's per_frame nearest minima
+    if per_frame > 0:  # each row's per_frame nearest minima
         order = np.lexsort((s, n))
-        n, m, s = n[order], m[order], s[order]
-        row_start = np.flatnonzero(np.r_[True, n[1:] != n[:-1]])
-        rank = np.arange(len(n)) - np.repeat(row_start, np.diff(np.r_[row_start, len(n)]))
-        n, m, s = n[rank < per_frame], m[rank < per_frame], s[rank < per_frame]
+        n, m, s = cap_per_frame(n[order], m[order], s[order], per_frame)
     return ra[n + 1], ca[m + 1], s, n_thr
 
 

@@ -13,6 +13,8 @@ import threading
 
 import numpy as np
 
+from .features import clip_ids
+
 
 # ---- BLAS threads ------------------------------------------------------------------------
 def _openblas():
@@ -116,7 +118,7 @@ def mean_distance(features: np.ndarray, starts: np.ndarray, chunk: int = 1 << 16
 def clip_layout(starts: np.ndarray, F: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(clip id, is first frame of its clip, is last frame of its clip), each (F,)."""
     starts = np.asarray(starts, dtype=np.int64)
-    cid = np.repeat(np.arange(len(starts) - 1), np.diff(starts))
+    cid = clip_ids(starts)
     first = np.zeros(F, dtype=bool)
     last = np.zeros(F, dtype=bool)
     nonempty = starts[:-1] < starts[1:]

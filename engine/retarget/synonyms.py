@@ -1,15 +1,8 @@
-"""Joint-name normalisation, synonym tables and the structural mapper for the naming conventions
-in the wild. The names and tables live in engine/retarget/joint_names.py.
-
-``normalise("mixamorig7:LeftForeArm")`` -> ``Normal(side="Left", key="forearm")``:
-namespaces (``mixamorig:``), rig prefixes (``Bip01``, ``BN_``, ``joint_``), case,
-separators and side tokens (Left/Right, L/R, l/r, _L, .L, mCollarLeft) are
-stripped. ``role_of`` then looks the key up: a *role* is a canonical joint
-name without its side ("ForeArm"), a class for joints matched by chain order
-("@spine", "@neck", "@tail"), "@pelvis", "@skip" for helpers that must never
-be mapped, or an ambiguous role ("?shoulder", "?hip", "?foot", "?hand") that
-engine.retarget resolves from the hierarchy (a Biovision ``LeftShoulder`` is
-an upper arm, a Mixamo one a collar; an SMPL ``L_Foot`` is a toe).
+"""The structural mapper: a rig's joint names onto a skeleton's roles, for the naming
+conventions in the wild. Names are normalised and looked up in engine/retarget/joint_names.py
+(``normalise``, ``role_of``: what a role is, and the ambiguous roles resolved here from the
+hierarchy: a Biovision ``LeftShoulder`` is an upper arm, a Mixamo one a collar; an SMPL
+``L_Foot`` is a toe).
 
 Conventions covered: HumanIK/Mixamo, CMU (cgspeed BVH and ASF names),
 Biovision, DAZ/Poser, 3ds Max Biped, Motion Analysis, Bandai Namco, SMPL,
