@@ -37,41 +37,35 @@ from engine.render import gif  # noqa: E402
 CLIP = ROOT / "archive" / "walk" / "walk_navigate_turns_09_12.bvh"  # 1919 frames at 120 fps
 
 
+def _pillow_save_all(images, fp, durations) -> None:
+    """Pillow's save_all on RGB images: each frame quantized to its own adaptive palette."""
+    images[0].save(
+        fp,
+        format="GIF",
+        save_all=True,
+        append_images=images[1:],
+        duration=durations,
+        loop=0,
+        optimize=False,
+        disposal=1,
+    )
+
+
 def old_render_gif(motion, out, size, frames, stride) -> int:
     """The writer as it was: render everything, then Pillow's per-frame adaptive palettes."""
     from PIL import Image
 
     idx = gif.frame_indices(motion.num_frames, frames, stride)
     images = [Image.fromarray(img) for _, img in gif.render_images(motion, idx, size)]
-    durations = gif.gif_durations_ms(len(images), motion.frame_time * stride)
-    images[0].save(
-        out,
-        format="GIF",
-        save_all=True,
-        append_images=images[1:],
-        duration=durations,
-        loop=0,
-        optimize=False,
-        disposal=1,
-    )
+    _pillow_save_all(images, out, gif.gif_durations_ms(len(images), motion.frame_time * stride))
     return len(images)
 
 
 def old_encode(rgb_frames, durations) -> bytes:
     from PIL import Image
 
-    images = [Image.fromarray(f) for f in rgb_frames]
     buf = io.BytesIO()
-    images[0].save(
-        buf,
-        format="GIF",
-        save_all=True,
-        append_images=images[1:],
-        duration=durations,
-        loop=0,
-        optimize=False,
-        disposal=1,
-    )
+    _pillow_save_all([Image.fromarray(f) for f in rgb_frames], buf, durations)
     return buf.getvalue()
 
 

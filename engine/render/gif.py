@@ -60,6 +60,29 @@ def check_gif_budget(size, count: int) -> None:
     limits.check(w * h * count, limits.MAX_GIF_PIXELS, "MAX_GIF_PIXELS", f"a GIF of {count} frames at {w}x{h}")
 
 
+def frame_jobs(
+    motion,
+    indices,
+    size=(320, 240),
+    camera: Camera | None = None,
+    style: Style = Style(),
+    metres_per_unit: float | None = None,
+    antialias: bool = True,
+):
+    """job(i): the RenderJob of frame i, for frames among `indices`; camera None: a camera
+    fitted to all of their poses."""
+    from .renderer import RenderJob
+
+    fr = avatar_frames(motion, metres_per_unit)
+    w, h = int(size[0]), int(size[1])
+    cam = camera if camera is not None else camera_fit(fr.points[list(indices)], Camera(), w, h)
+
+    def job(i: int) -> RenderJob:
+        return RenderJob(fr.skeleton, fr.points[i], cam, (w, h), style, fr.floor, antialias=antialias, tag=i)
+
+    return job
+
+
 def render_images(
     motion,
     indices,
@@ -70,19 +93,12 @@ def render_images(
     antialias: bool = True,
 ):
     """Yield (index, image) for the given frame indices, through the process's render service."""
-    from .renderer import RenderJob, render_service
+    from .renderer import render_service
 
-    fr = avatar_frames(motion, metres_per_unit)
-    w, h = int(size[0]), int(size[1])
-    cam = camera if camera is not None else camera_fit(fr.points[list(indices)], Camera(), w, h)
+    job = frame_jobs(motion, indices, size, camera, style, metres_per_unit, antialias)
     service = render_service()
     for i in indices:
-        yield (
-            i,
-            service.render(
-                RenderJob(fr.skeleton, fr.points[i], cam, (w, h), style, fr.floor, antialias=antialias, tag=i)
-            ),
-        )
+        yield i, service.render(job(i))
 
 
 def shared_palette(images, style: Style | None = None):
@@ -183,20 +199,15 @@ def render_gif(
     before it is merged into that one (adding its delay): then the file has fewer frames but
     the same running time. progress(fraction, text), if given, is called after each frame.
     """
-    from .renderer import RenderJob, render_service
+    from .renderer import render_service
 
     stride = default_stride(motion.frame_time) if stride is None else int(stride)
     idx = frame_indices(motion.num_frames, frames, stride)
     check_gif_budget(size, len(idx))
     if not idx:
         raise ValueError(f"no frames selected (clip has {motion.num_frames})")
-    fr = avatar_frames(motion, metres_per_unit)
-    w, h = int(size[0]), int(size[1])
-    cam = camera if camera is not None else camera_fit(fr.points[idx], Camera(), w, h)
+    job = frame_jobs(motion, idx, size, camera, style, metres_per_unit)
     service = render_service()
-
-    def job(i: int):
-        return RenderJob(fr.skeleton, fr.points[i], cam, (w, h), style, fr.floor, antialias=True, tag=i)
 
     picks = sorted(set(idx[:: max(1, len(idx) // PALETTE_SAMPLES)][:PALETTE_SAMPLES]))
     first = {i: service.render(job(i)) for i in picks}  # rendered once: kept for their turn

@@ -91,6 +91,15 @@ def _install_msaa_switch(pyrender_renderer_module) -> None:
     mod._avatar_msaa_switch = True
 
 
+def _read_colour(framebuffer: int, width: int, height: int) -> np.ndarray:
+    """The colour of `framebuffer` (single-sample), (height, width, 3) uint8, row 0 at the top."""
+    from OpenGL import GL
+
+    GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, framebuffer)
+    buf = GL.glReadPixels(0, 0, width, height, GL.GL_RGB, GL.GL_UNSIGNED_BYTE)
+    return np.frombuffer(buf, dtype=np.uint8).reshape(height, width, 3)[::-1].copy()
+
+
 def _install_colour_only_readback(pyrender_renderer_module) -> None:
     """pyrender reads back the depth buffer after every frame and linearizes it in numpy
     (about 1.5 ms a frame at 320x240 on llvmpipe); avatar only uses the colour. Read the
@@ -107,9 +116,7 @@ def _install_colour_only_readback(pyrender_renderer_module) -> None:
         GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb_ms)
         GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._main_fb)
         GL.glBlitFramebuffer(0, 0, width, height, 0, 0, width, height, GL.GL_COLOR_BUFFER_BIT, GL.GL_LINEAR)
-        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb)
-        buf = GL.glReadPixels(0, 0, width, height, GL.GL_RGB, GL.GL_UNSIGNED_BYTE)
-        return np.frombuffer(buf, dtype=np.uint8).reshape(height, width, 3)[::-1].copy(), None
+        return _read_colour(self._main_fb, width, height), None
 
     original = mod.Renderer._read_main_framebuffer
     mod.Renderer._read_main_framebuffer = read
@@ -252,9 +259,7 @@ class _ForwardPass:
             color, _ = r._read_main_framebuffer(scene, self._pyrender.RenderFlags.FLAT)
             return color
         # no multisampling: the picture is read from where it was drawn (no resolving copy)
-        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, r._main_fb_ms)
-        buf = GL.glReadPixels(0, 0, width, height, GL.GL_RGB, GL.GL_UNSIGNED_BYTE)
-        return np.frombuffer(buf, dtype=np.uint8).reshape(height, width, 3)[::-1].copy()
+        return _read_colour(r._main_fb_ms, width, height)
 
 
 class Renderer:
