@@ -4,14 +4,18 @@ it did before, in the same process (so the machine's load hits both alike).
 Before: every frame rendered, then Pillow's save_all on RGB frames, which quantizes each
 frame to its own adaptive palette. Now (engine.render.gif.render_gif): one shared palette,
 frames quantized without dithering and streamed to the file as the render thread makes
-them, only the rectangle that changed. The two are timed alternately, twice each; the
-ratio is of the medians. Also the encoding alone, on the same rendered frames.
+them, only the rectangle that changed, and the render helper (a second process, warmed up
+here first) making runs of frames from the end. The two are timed alternately, twice each;
+the ratio is of the medians. Also the encoding alone, on the same rendered frames.
 
 With `--against REV` the old writer also runs on the renderer of git revision REV's tree
-and this tree's writer on this tree's, each in a fresh process, alternately: the time a
-person saw before (e.g. REV = the commit before the work) against now, in the same run.
+and this tree's writer on this tree's, each in a fresh process (so the helper starts
+cold, as it does for a command), alternately: the time a person saw before (e.g. REV =
+the commit before the work) against now, in the same run. With `--cli REV` the command
+itself, `avatar render CLIP -o x.gif --frames 0:N --stride 1`, from REV's tree and from
+this one, alternately: process start, imports and the BVH load included.
 
-    .venv/bin/python bench/gif.py [--frames 600] [--repeats 2] [--against REV]
+    .venv/bin/python bench/gif.py [--frames 600] [--repeats 2] [--against REV] [--cli REV]
 """
 
 from __future__ import annotations
@@ -95,16 +99,47 @@ def single(which: str, frames: int) -> None:
     print(json.dumps({"wall": wall, "cpu": cpu}))
 
 
+def _tree(rev: str, into: Path) -> Path:
+    """Git revision REV's files, unpacked under `into`."""
+    import subprocess
+
+    tree = into / "before"
+    tree.mkdir()
+    data = subprocess.run(["git", "-C", str(ROOT), "archive", rev], capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(tree)], input=data, check=True)
+    return tree
+
+
+def cli(rev: str, frames: int, repeats: int) -> None:
+    """`avatar render` to a GIF from REV's tree and from this one, fresh processes, alternately."""
+    import subprocess
+
+    walls: dict[str, list[float]] = {"before": [], "now": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        tree = _tree(rev, Path(tmp))
+        for _ in range(repeats):
+            for which, src in (("before", tree), ("now", ROOT)):
+                cmd = [sys.executable, "-m", "avatar", "render", str(CLIP), "-o", str(Path(tmp) / f"{which}.gif")]
+                cmd += ["--frames", f"0:{frames}", "--stride", "1"]  # off a terminal: no progress bar
+                env = dict(os.environ, PYTHONPATH=str(src))
+                t = time.perf_counter()
+                subprocess.run(cmd, cwd=src, env=env, capture_output=True, check=True)
+                walls[which].append(time.perf_counter() - t)
+                print(
+                    f"  {which:>6} ({rev if which == 'before' else 'this tree'}): {walls[which][-1]:6.2f} s wall   "
+                    f"(load {os.getloadavg()[0]:.1f})"
+                )
+    b, n = (statistics.median(walls[k]) for k in ("before", "now"))
+    print(f"the command, {rev} against this tree, wall: now/before = {n / b:.3f} ({b:.2f} s -> {n:.2f} s)")
+
+
 def against(rev: str, frames: int, repeats: int) -> None:
     """The old writer on REV's renderer against this tree's writer, fresh processes, alternately."""
     import subprocess
 
     runs: dict[str, list[dict]] = {"before": [], "now": []}
     with tempfile.TemporaryDirectory() as tmp:
-        tree = Path(tmp) / "before"
-        tree.mkdir()
-        data = subprocess.run(["git", "-C", str(ROOT), "archive", rev], capture_output=True, check=True).stdout
-        subprocess.run(["tar", "-x", "-C", str(tree)], input=data, check=True)
+        tree = _tree(rev, Path(tmp))
         for _ in range(repeats):
             for which, src in (("before", tree), ("now", ROOT)):
                 cmd = [sys.executable, __file__, "--single", which, "--engine-from", str(src), "--frames", str(frames)]
@@ -125,6 +160,7 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=600)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--against", metavar="REV", help="also: the old writer on REV's renderer, in fresh processes")
+    ap.add_argument("--cli", metavar="REV", help="also: the `avatar render` command of REV's tree against this one")
     ap.add_argument("--single", choices=("before", "now"), help=argparse.SUPPRESS)
     ap.add_argument("--engine-from", help=argparse.SUPPRESS)
     a = ap.parse_args()
@@ -134,6 +170,11 @@ def main() -> int:
     m = engine.load_bvh(CLIP)
     size, frames = (320, 240), slice(0, a.frames)
     gif.render_gif(m, os.devnull, (64, 48), slice(0, 4), 1)  # start the renderer, compile shaders
+    from engine.render.helper import render_helper  # (not in the trees --engine-from runs)
+
+    aide = render_helper()
+    if aide is not None:
+        aide.ready.result()  # and the helper: the writer's steady state, as in a long-lived process
     load = os.getloadavg()[0]
     print(f"{CLIP.name}: {a.frames} frames at {size[0]}x{size[1]}, load average {load:.1f} on {os.cpu_count()} cores")
     walls = {"before": [], "now": []}
@@ -142,11 +183,14 @@ def main() -> int:
         for _ in range(a.repeats):
             for name, fn in (("before", old_render_gif), ("now", gif.render_gif)):
                 out = Path(tmp) / f"{name}.gif"
+                runs = aide.answered if aide is not None else 0
                 wall, cpu, n = timed(lambda fn=fn, out=out: fn(m, out, size, frames, 1))
                 walls[name].append(wall)
                 cpus[name].append(cpu)
+                runs = (aide.answered if aide is not None else 0) - runs
                 print(
-                    f"  {name:>6}: {wall:6.2f} s wall, {cpu:6.2f} s CPU, {n} frames, {out.stat().st_size / 1e6:.2f} MB"
+                    f"  {name:>6}: {wall:6.2f} s wall, {cpu:6.2f} s CPU (this process), {n} frames, "
+                    f"{out.stat().st_size / 1e6:.2f} MB, {runs * gif.PART_FRAMES} frames made by the helper"
                 )
     before, now = statistics.median(walls["before"]), statistics.median(walls["now"])
     print(f"render + write, wall: now/before = {now / before:.3f} ({before:.2f} s -> {now:.2f} s)")
@@ -166,6 +210,8 @@ def main() -> int:
     )
     if a.against:
         against(a.against, a.frames, a.repeats)
+    if a.cli:
+        cli(a.cli, a.frames, a.repeats)
     return 0
 
 

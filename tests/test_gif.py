@@ -11,6 +11,7 @@ import struct
 import subprocess
 import sys
 import termios
+import time
 
 import numpy as np
 import pytest
@@ -137,3 +138,110 @@ def test_render_gif_frames_are_the_rendered_frames_in_order_at_the_size_asked(tm
         assert (np.abs(got - background).sum(axis=2) > 60).mean() > 0.01  # the avatar, not an empty floor
         errors = [np.abs(got - d).mean() for d in direct]
         assert int(np.argmin(errors)) == k and errors[k] < 1.0, (k, errors)
+
+
+def _decoded(path) -> list[tuple[np.ndarray, int]]:
+    """Every frame of a GIF as it shows (RGB), with its delay."""
+    im = Image.open(path)
+    out = []
+    for k in range(im.n_frames):
+        im.seek(k)
+        out.append((np.asarray(im.convert("RGB")).copy(), im.info["duration"]))
+    return out
+
+
+def _ready_helper():
+    from engine.render.helper import render_helper
+    from engine.render.renderer import RenderError
+
+    aide = render_helper()
+    if aide is None:
+        pytest.skip("one core: no render helper")
+    try:
+        aide.ready.result(timeout=120)
+    except RenderError as exc:
+        pytest.skip(f"EGL cannot initialise here: {exc}")
+    return aide
+
+
+NAVIGATE = SAMPLE_ARCHIVE / "walk" / "walk_navigate_turns_09_12.bvh"  # 1919 frames
+
+
+def test_a_long_gif_made_with_the_render_helper_shows_the_same_frames_as_one_made_here(tmp_path):
+    """The helper (a second process) makes runs of frames from the end of a long GIF; the
+    file shows the same pictures for the same times as one made in this process alone."""
+    import engine
+    from engine.render.gif import HELPER_MIN_FRAMES, PART_FRAMES, render_gif
+
+    aide = _ready_helper()
+    motion = engine.load_bvh(NAVIGATE)
+    frames = slice(0, HELPER_MIN_FRAMES + 40)
+    alone, shared = tmp_path / "alone.gif", tmp_path / "shared.gif"
+    seen: list[float] = []
+    assert render_gif(motion, alone, (80, 60), frames, 1, helper=False) == 280
+    before = aide.answered
+    assert render_gif(motion, shared, (80, 60), frames, 1, progress=lambda f, _: seen.append(f)) == 280
+    assert aide.answered > before  # the helper made some of it
+    got, want = _decoded(shared), _decoded(alone)
+    assert len(got) == len(want) == 280
+    for k, ((a, da), (b, db)) in enumerate(zip(got, want, strict=True)):
+        assert da == db and np.array_equal(a, b), k
+    assert seen == sorted(seen) and seen[-1] == 1.0  # progress counts the helper's runs too
+    assert os.path.getsize(shared) > os.path.getsize(alone)  # each of its runs starts with a whole frame
+    assert (aide.answered - before) * PART_FRAMES < 280
+
+
+def test_a_gif_is_whole_when_the_render_helper_dies_half_way(tmp_path):
+    """The helper's process killed while it works: this process makes its runs instead, the
+    file is complete and right, and the next long GIF gets a new helper."""
+    import signal
+
+    import engine
+    from engine.render.gif import HELPER_MIN_FRAMES, render_gif
+    from engine.render.helper import render_helper
+
+    aide = _ready_helper()
+    motion = engine.load_bvh(NAVIGATE)
+    frames = slice(0, HELPER_MIN_FRAMES + 40)
+    alone, shared = tmp_path / "alone.gif", tmp_path / "shared.gif"
+    render_gif(motion, alone, (80, 60), frames, 1, helper=False)
+    pid = aide.ready.result()
+
+    def kill_once(fraction, _text) -> None:
+        if fraction > 0.1 and aide.alive:
+            os.kill(pid, signal.SIGKILL)
+            deadline = time.monotonic() + 30
+            while aide.alive and time.monotonic() < deadline:  # its end seen: its runs come back here
+                time.sleep(0.01)
+
+    assert render_gif(motion, shared, (80, 60), frames, 1, progress=kill_once) == 280
+    assert not aide.alive
+    for (a, da), (b, db) in zip(_decoded(shared), _decoded(alone), strict=True):
+        assert da == db and np.array_equal(a, b)
+    again = render_helper()
+    assert again is not aide and again.ready.result(timeout=120) != pid
+
+
+def test_a_script_without_a_main_guard_makes_a_long_gif_with_the_helper_and_runs_once(tmp_path):
+    """The helper is `python -m engine.render.helper`, not multiprocessing's spawn: the calling
+    script is not run again in it (spawn would, and fail without `if __name__ == ...`)."""
+    from engine.render.gif import HELPER_MIN_FRAMES
+
+    _ready_helper()
+    script = tmp_path / "make.py"
+    script.write_text(
+        "import engine\n"
+        "from engine.render.gif import render_gif\n"
+        "from engine.render.helper import render_helper\n"
+        "print('ran', flush=True)\n"
+        "render_helper().ready.result(120)\n"
+        f"m = engine.load_bvh({str(NAVIGATE)!r})\n"
+        f"render_gif(m, {str(tmp_path / 'x.gif')!r}, (80, 60), slice(0, {HELPER_MIN_FRAMES + 40}), 1)\n"
+        "print('answered', render_helper().answered)\n"
+    )
+    env = dict(os.environ, PYTHONPATH=str(SAMPLE_ARCHIVE.parent))
+    proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    lines = proc.stdout.split()
+    assert lines.count("ran") == 1 and int(lines[lines.index("answered") + 1]) > 0, proc.stdout
+    assert Image.open(tmp_path / "x.gif").n_frames == HELPER_MIN_FRAMES + 40

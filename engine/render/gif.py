@@ -3,13 +3,16 @@
 Fast and in bounded memory: one palette for the whole GIF (median cut over a few frames
 spread through it), each frame mapped to it without dithering, and frames written to the
 file as they are made (only the rectangle that changed since the frame before). Rendering
-runs on the render thread while this thread encodes, so the two overlap. Pillow does the
-quantizing and the LZW coding.
+runs on the render thread while this thread encodes, so the two overlap; for a long GIF
+the process's render helper (engine.render.helper) also renders and encodes runs of
+frames from the end of the clip, while this process works from the start. Pillow does
+the quantizing and the LZW coding.
 """
 
 from __future__ import annotations
 
 import collections
+import io
 from concurrent.futures import Future
 from pathlib import Path
 from typing import Any
@@ -30,6 +33,13 @@ PALETTE_SAMPLES = 8
 FRAMES_IN_FLIGHT = 4
 #: GIF stores a frame's delay in centiseconds, in 16 bits.
 MAX_DELAY_MS = 655_350
+#: Frames the render helper is given at a time: a run of the file, its first frame whole.
+PART_FRAMES = 32
+#: Runs given to the helper and not yet back: one it works on, one waiting.
+PARTS_IN_FLIGHT = 2
+#: A GIF of fewer frames is made in this process alone: the helper's start (about a second
+#: of the other core) would not pay.
+HELPER_MIN_FRAMES = 240
 
 
 def default_stride(frame_time: float, fps: float = DEFAULT_GIF_FPS) -> int:
@@ -122,13 +132,15 @@ class GifWriter:
 
     add(rgb, delay_ms) maps a frame to the palette; only the rectangle that differs from
     the frame before is stored (disposal 1: leave it in place), and a frame identical to
-    the one before adds its delay to it. close() ends the file. `frames` counts frames
-    written."""
+    the one before adds its delay to it. flush() writes the frame held back for that;
+    close() ends the file. `frames` counts frames written. header=False writes a run of
+    frames to go on another writer's file (no header, the first frame whole, no end)."""
 
-    def __init__(self, fp, palette, loop: bool = True):
+    def __init__(self, fp, palette, loop: bool = True, header: bool = True):
         self.fp = fp
         self.palette = palette
         self.loop = loop
+        self.header = header
         self.frames = 0
         self._previous: np.ndarray | None = None
         self._pending: tuple[Any, tuple[int, int], int] | None = (
@@ -143,11 +155,12 @@ class GifWriter:
         )
         index = np.asarray(im)
         if self._previous is None:
-            info = {"duration": int(delay_ms)}
-            if self.loop:
-                info["loop"] = 0
-            header, _ = GifImagePlugin.getheader(im, None, info)
-            self.fp.write(b"".join(header))
+            if self.header:
+                info = {"duration": int(delay_ms)}
+                if self.loop:
+                    info["loop"] = 0
+                header, _ = GifImagePlugin.getheader(im, None, info)
+                self.fp.write(b"".join(header))
             part, offset = im, (0, 0)
         else:
             changed = index != self._previous
@@ -161,10 +174,10 @@ class GifWriter:
             x0, y0, x1, y1 = int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
             part, offset = im.crop((x0, y0, x1, y1)), (x0, y0)
         self._previous = index
-        self._flush()
+        self.flush()
         self._pending = (part, offset, int(delay_ms))
 
-    def _flush(self) -> None:
+    def flush(self) -> None:
         from PIL import GifImagePlugin
 
         if self._pending is None:
@@ -176,8 +189,27 @@ class GifWriter:
         self._pending = None
 
     def close(self) -> None:
-        self._flush()
-        self.fp.write(b";")
+        self.flush()
+        if self.header:
+            self.fp.write(b";")
+
+
+def encode_run(render, jobs, delays: list[int], palette) -> tuple[bytes, int]:
+    """Frames `jobs` drawn by `render(job)` and encoded as a run of GIF frames (the first
+    one whole; no header, no end): (the bytes, how many frames they hold)."""
+    buf = io.BytesIO()
+    writer = GifWriter(buf, palette, header=False)
+    for job, delay in zip(jobs, delays, strict=True):
+        writer.add(render(job), delay)
+    writer.close()
+    return buf.getvalue(), writer.frames
+
+
+def helper_run(jobs, delays: list[int], palette) -> tuple[bytes, int]:
+    """encode_run in the render helper's process, with its renderer."""
+    from .helper import worker_renderer
+
+    return encode_run(worker_renderer().render, jobs, delays, palette)
 
 
 def render_gif(
@@ -191,6 +223,7 @@ def render_gif(
     metres_per_unit: float | None = None,
     loop: bool = True,
     progress=None,
+    helper: bool = True,
 ) -> int:
     """Write an animated GIF of `motion` (frames[A:B] every `stride`-th); returns the number
     of frames in the file.
@@ -198,7 +231,11 @@ def render_gif(
     camera None: a tracking camera fitted to the largest pose. A frame identical to the one
     before it is merged into that one (adding its delay): then the file has fewer frames but
     the same running time. progress(fraction, text), if given, is called after each frame.
+    helper: for a GIF of HELPER_MIN_FRAMES or more, the render helper also makes runs of
+    PART_FRAMES frames from the end (each run's first frame is stored whole); the frames
+    are the same pictures either way.
     """
+    from .helper import render_helper
     from .renderer import render_service
 
     stride = default_stride(motion.frame_time) if stride is None else int(stride)
@@ -207,6 +244,7 @@ def render_gif(
     if not idx:
         raise ValueError(f"no frames selected (clip has {motion.num_frames})")
     job = frame_jobs(motion, idx, size, camera, style, metres_per_unit)
+    aide = render_helper() if helper and len(idx) >= HELPER_MIN_FRAMES else None  # warms up meanwhile
     service = render_service()
 
     picks = sorted(set(idx[:: max(1, len(idx) // PALETTE_SAMPLES)][:PALETTE_SAMPLES]))
@@ -214,14 +252,34 @@ def render_gif(
     palette = shared_palette(list(first.values()), style)
     delays = gif_durations_ms(len(idx), motion.frame_time * stride)
 
+    # this process makes frames [0, end) of idx; the helper the runs [start, start + PART_FRAMES)
+    # it is given from the end, each once it is warm and the run is beyond what is asked here
+    runs: dict[int, Future] = {}
+    end = len(idx)
+    asked = 0  # frames of idx asked of the render thread so far
+
+    def give() -> None:
+        nonlocal end
+        while (
+            aide is not None
+            and aide.usable
+            and sum(not f.done() for f in runs.values()) < PARTS_IN_FLIGHT
+            and end - PART_FRAMES > asked
+        ):
+            end -= PART_FRAMES
+            jobs = [job(i) for i in idx[end : end + PART_FRAMES]]
+            runs[end] = aide.submit(helper_run, jobs, delays[end : end + PART_FRAMES], palette)
+
     # a few frames in flight: the render thread draws the next ones back to back while this
     # thread encodes (no hand-off between the two per frame, which under the GIL left the
     # render thread idle)
     futures: collections.deque[Future] = collections.deque()
-    upcoming = iter(idx)
 
     def ahead() -> None:
-        while len(futures) < FRAMES_IN_FLIGHT and (i := next(upcoming, None)) is not None:
+        nonlocal asked
+        while len(futures) < FRAMES_IN_FLIGHT and asked < end:
+            i = idx[asked]
+            asked += 1
             if i in first:
                 done: Future = Future()
                 done.set_result(first.pop(i))
@@ -229,18 +287,59 @@ def render_gif(
             else:
                 futures.append(service.render_async(job(i)))
 
+    remade = 0  # frames of failed runs made here instead
+
+    def report(made: int) -> None:
+        if progress is not None:
+            made += remade + PART_FRAMES * sum(
+                f.done() and not f.cancelled() and f.exception() is None for f in runs.values()
+            )
+            progress(made / len(idx), f"frame {made} of {len(idx)}")
+
     try:
         with open(Path(out_path), "wb") as fp:
             writer = GifWriter(fp, palette, loop)
             ahead()
-            for k in range(len(idx)):
+            k = 0
+            while k < end:
                 image = futures.popleft().result(timeout=60.0)
+                give()
                 ahead()
                 writer.add(image, delays[k])
-                if progress is not None:
-                    progress((k + 1) / len(idx), f"frame {k + 1} of {len(idx)}")
+                k += 1
+                report(k)
+            writer.flush()
+            count = writer.frames
+            for start in sorted(runs):
+                data, n = _run_result(runs[start], aide, lambda: report(k))
+                if data is None:  # the helper failed: made here instead
+                    stop = start + PART_FRAMES
+                    data, n = encode_run(service.render, [job(i) for i in idx[start:stop]], delays[start:stop], palette)
+                    remade += stop - start
+                fp.write(data)
+                count += n
+                report(k)
             writer.close()
     finally:
-        for fut in futures:  # an error or an interrupt: the frames not yet drawn are not drawn
+        for fut in [*futures, *runs.values()]:  # an error or an interrupt: what is not yet drawn is not drawn
             fut.cancel()
-    return writer.frames
+    return count
+
+
+def _run_result(fut: Future, aide, waiting, patience: float = 60.0) -> tuple[bytes | None, int]:
+    """A run from the helper, calling waiting() while it comes; (None, 0) if the helper failed
+    or took over `patience` seconds (it is then not used again)."""
+    import time
+
+    deadline = time.monotonic() + patience
+    while True:
+        try:
+            return fut.result(timeout=0.1)
+        except TimeoutError:
+            if time.monotonic() < deadline:
+                waiting()
+                continue
+        except Exception:  # its process died, or it could not draw
+            pass
+        aide.failed()  # this process makes the run
+        return None, 0
