@@ -7,6 +7,8 @@ Subcommand modules import their heavy dependencies inside ``run`` so that
 from __future__ import annotations
 
 import argparse
+import atexit
+import gc
 import importlib
 import os
 import sys
@@ -48,7 +50,20 @@ def build_parser() -> Parser:
     return parser
 
 
+def _skip_the_last_collection() -> None:
+    """At exit, gc.freeze(): the interpreter's final collections then skip everything alive,
+    which, with pyrender, trimesh and scipy loaded, took 0.2 s of every command's exit."""
+    global _frozen_at_exit
+    if not _frozen_at_exit:
+        atexit.register(gc.freeze)
+        _frozen_at_exit = True
+
+
+_frozen_at_exit = False
+
+
 def main(argv: list[str] | None = None) -> int:
+    _skip_the_last_collection()
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser()
     commands: dict[str, argparse.ArgumentParser] = parser._subparsers._group_actions[0].choices  # type: ignore[union-attr, assignment]

@@ -7,6 +7,7 @@ load when first used:
     engine.render.terminal   half-block / sixel / kitty encoders, choosing one (numpy, no OpenGL)
     engine.render.sixel      the sixel encoder and its session palettes (numpy)
     engine.render.renderer   Renderer (one thread), RenderThread (owns that thread)
+    engine.render.helper     render_helper(): a second process that renders (long GIFs)
     engine.render.scene      the pyrender scene (instanced bones, joints, grid, shadow)
     engine.render.frames     Motion -> metres-scaled points for the renderer
     engine.render.gif        render_gif()
