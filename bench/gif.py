@@ -190,7 +190,7 @@ def main() -> int:
                 runs = (aide.answered if aide is not None else 0) - runs
                 print(
                     f"  {name:>6}: {wall:6.2f} s wall, {cpu:6.2f} s CPU (this process), {n} frames, "
-                    f"{out.stat().st_size / 1e6:.2f} MB, {runs * gif.PART_FRAMES} frames made by the helper"
+                    f"{out.stat().st_size / 1e6:.2f} MB, {runs} runs of frames made by the helper"
                 )
     before, now = statistics.median(walls["before"]), statistics.median(walls["now"])
     print(f"render + write, wall: now/before = {now / before:.3f} ({before:.2f} s -> {now:.2f} s)")

@@ -171,7 +171,7 @@ def test_a_long_gif_made_with_the_render_helper_shows_the_same_frames_as_one_mad
     """The helper (a second process) makes runs of frames from the end of a long GIF; the
     file shows the same pictures for the same times as one made in this process alone."""
     import engine
-    from engine.render.gif import HELPER_MIN_FRAMES, PART_FRAMES, render_gif
+    from engine.render.gif import HELPER_MIN_FRAMES, render_gif
 
     aide = _ready_helper()
     motion = engine.load_bvh(NAVIGATE)
@@ -188,7 +188,6 @@ def test_a_long_gif_made_with_the_render_helper_shows_the_same_frames_as_one_mad
         assert da == db and np.array_equal(a, b), k
     assert seen == sorted(seen) and seen[-1] == 1.0  # progress counts the helper's runs too
     assert os.path.getsize(shared) > os.path.getsize(alone)  # each of its runs starts with a whole frame
-    assert (aide.answered - before) * PART_FRAMES < 280
 
 
 def test_a_gif_is_whole_when_the_render_helper_dies_half_way(tmp_path):

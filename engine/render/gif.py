@@ -34,7 +34,10 @@ FRAMES_IN_FLIGHT = 4
 #: GIF stores a frame's delay in centiseconds, in 16 bits.
 MAX_DELAY_MS = 655_350
 #: Frames the render helper is given at a time: a run of the file, its first frame whole.
+#: Runs get shorter (down to MIN_PART_FRAMES) where the helper's frames near this process's,
+#: so that neither waits long for the other at the end.
 PART_FRAMES = 32
+MIN_PART_FRAMES = 8
 #: Runs given to the helper and not yet back: one it works on, one waiting.
 PARTS_IN_FLIGHT = 2
 #: A GIF of fewer frames is made in this process alone: the helper's start (about a second
@@ -252,23 +255,21 @@ def render_gif(
     palette = shared_palette(list(first.values()), style)
     delays = gif_durations_ms(len(idx), motion.frame_time * stride)
 
-    # this process makes frames [0, end) of idx; the helper the runs [start, start + PART_FRAMES)
-    # it is given from the end, each once it is warm and the run is beyond what is asked here
-    runs: dict[int, Future] = {}
+    # this process makes frames [0, end) of idx; the helper the runs [start, stop) it is given
+    # from the end, each once it is warm and the run is beyond what is asked here
+    runs: dict[int, tuple[int, Future]] = {}  # start -> (stop, the run's bytes and frame count)
     end = len(idx)
     asked = 0  # frames of idx asked of the render thread so far
 
     def give() -> None:
         nonlocal end
-        while (
-            aide is not None
-            and aide.usable
-            and sum(not f.done() for f in runs.values()) < PARTS_IN_FLIGHT
-            and end - PART_FRAMES > asked
-        ):
-            end -= PART_FRAMES
-            jobs = [job(i) for i in idx[end : end + PART_FRAMES]]
-            runs[end] = aide.submit(helper_run, jobs, delays[end : end + PART_FRAMES], palette)
+        while aide is not None and aide.usable and sum(not f.done() for _, f in runs.values()) < PARTS_IN_FLIGHT:
+            size = max(MIN_PART_FRAMES, min(PART_FRAMES, (end - asked) // 4))
+            if end - size <= asked:
+                return
+            stop, end = end, end - size
+            jobs = [job(i) for i in idx[end:stop]]
+            runs[end] = (stop, aide.submit(helper_run, jobs, delays[end:stop], palette))
 
     # a few frames in flight: the render thread draws the next ones back to back while this
     # thread encodes (no hand-off between the two per frame, which under the GIL left the
@@ -291,8 +292,10 @@ def render_gif(
 
     def report(made: int) -> None:
         if progress is not None:
-            made += remade + PART_FRAMES * sum(
-                f.done() and not f.cancelled() and f.exception() is None for f in runs.values()
+            made += remade + sum(
+                stop - start
+                for start, (stop, f) in runs.items()
+                if f.done() and not f.cancelled() and f.exception() is None
             )
             progress(made / len(idx), f"frame {made} of {len(idx)}")
 
@@ -311,9 +314,9 @@ def render_gif(
             writer.flush()
             count = writer.frames
             for start in sorted(runs):
-                data, n = _run_result(runs[start], aide, lambda: report(k))
+                stop, fut = runs[start]
+                data, n = _run_result(fut, aide, lambda: report(k))
                 if data is None:  # the helper failed: made here instead
-                    stop = start + PART_FRAMES
                     data, n = encode_run(service.render, [job(i) for i in idx[start:stop]], delays[start:stop], palette)
                     remade += stop - start
                 fp.write(data)
@@ -321,8 +324,8 @@ def render_gif(
                 report(k)
             writer.close()
     finally:
-        for fut in [*futures, *runs.values()]:  # an error or an interrupt: what is not yet drawn is not drawn
-            fut.cancel()
+        for fut in [*futures, *(f for _, f in runs.values())]:  # an error or an interrupt: what is not
+            fut.cancel()  # yet drawn is not drawn
     return count
 
 
