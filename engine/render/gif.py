@@ -264,10 +264,10 @@ def render_gif(
     def give() -> None:
         nonlocal end
         while aide is not None and aide.usable and sum(not f.done() for _, f in runs.values()) < PARTS_IN_FLIGHT:
-            size = max(MIN_PART_FRAMES, min(PART_FRAMES, (end - asked) // 4))
-            if end - size <= asked:
+            length = max(MIN_PART_FRAMES, min(PART_FRAMES, (end - asked) // 4))
+            if end - length <= asked:
                 return
-            stop, end = end, end - size
+            stop, end = end, end - length
             jobs = [job(i) for i in idx[end:stop]]
             runs[end] = (stop, aide.submit(helper_run, jobs, delays[end:stop], palette))
 
