@@ -74,9 +74,11 @@ def old_encode(rgb_frames, durations) -> bytes:
 
 
 def new_encode(rgb_frames, durations) -> bytes:
+    from engine.render import gif_writer  # (this tree's; not in the trees --engine-from runs)
+
     buf = io.BytesIO()
     step = max(1, len(rgb_frames) // gif.PALETTE_SAMPLES)
-    w = gif.GifWriter(buf, gif.shared_palette(rgb_frames[::step][: gif.PALETTE_SAMPLES]))
+    w = gif_writer.GifWriter(buf, gif_writer.shared_palette(rgb_frames[::step][: gif.PALETTE_SAMPLES]))
     for f, d in zip(rgb_frames, durations, strict=True):
         w.add(f, d)
     w.close()

@@ -18,7 +18,7 @@ import pytest
 from conftest import SAMPLE_ARCHIVE
 from PIL import Image
 
-from engine.render.gif import GifWriter, shared_palette
+from engine.render.gif_writer import GifWriter, shared_palette
 
 
 def _frames(n=12, w=64, h=48):
@@ -244,3 +244,32 @@ def test_a_script_without_a_main_guard_makes_a_long_gif_with_the_helper_and_runs
     lines = proc.stdout.split()
     assert lines.count("ran") == 1 and int(lines[lines.index("answered") + 1]) > 0, proc.stdout
     assert Image.open(tmp_path / "x.gif").n_frames == HELPER_MIN_FRAMES + 40
+
+
+def test_a_run_goes_to_the_helper_as_data_and_comes_back_the_same_jobs(tmp_path):
+    """The helper's requests are JSON and float64 bytes (nothing that could run code): a run
+    of a GIF's jobs, its delays and palette read back equal, field for field."""
+    import json
+
+    import engine
+    from engine.render.gif import frame_jobs
+    from engine.render.helper import run_jobs, run_request
+
+    motion = engine.load_bvh(NAVIGATE)
+    job = frame_jobs(motion, list(range(0, 40)), (80, 60))
+    jobs = [job(i) for i in range(10, 20)]
+    palette = shared_palette(_frames()[::4])
+    header, payload = run_request(jobs, [40] * 9 + [30], palette)
+    header = json.loads(json.dumps(header))  # as it travels
+    back, delays, pal = run_jobs(header, payload)
+    assert delays == [40] * 9 + [30] and pal.getpalette() == palette.getpalette()
+    for a, b in zip(back, jobs, strict=True):
+        assert (a.skeleton, a.camera, a.size, a.style, a.floor, a.antialias) == (
+            b.skeleton,
+            b.camera,
+            b.size,
+            b.style,
+            b.floor,
+            b.antialias,
+        )
+        assert np.array_equal(a.points, b.points)

@@ -90,7 +90,8 @@ def run(args) -> int:
 
     from engine.render.camera import camera_from_spec
     from engine.render.frames import avatar_frames
-    from engine.render.gif import MAX_DELAY_MS, default_stride, frame_indices, render_gif
+    from engine.render.gif import default_stride, frame_indices, render_gif
+    from engine.render.gif_writer import MAX_DELAY_MS
     from engine.render.renderer import RenderJob, render_service
     from engine.render.thumbnail import representative_frame
 

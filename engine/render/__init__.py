@@ -11,6 +11,7 @@ load when first used:
     engine.render.scene      the pyrender scene (instanced bones, joints, grid, shadow)
     engine.render.frames     Motion -> metres-scaled points for the renderer
     engine.render.gif        render_gif()
+    engine.render.gif_writer GifWriter, shared_palette: the GIF file, one palette, streamed
     engine.render.thumbnail  render_thumbnail()
 
 The platform: PYOPENGL_PLATFORM=egl by default (Mesa llvmpipe works without a GPU);

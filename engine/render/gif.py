@@ -5,17 +5,15 @@ spread through it), each frame mapped to it without dithering, and frames writte
 file as they are made (only the rectangle that changed since the frame before). Rendering
 runs on the render thread while this thread encodes, so the two overlap; for a long GIF
 the process's render helper (engine.render.helper) also renders and encodes runs of
-frames from the end of the clip, while this process works from the start. Pillow does
-the quantizing and the LZW coding.
+frames from the end of the clip, while this process works from the start. The file
+format's part (the palette, the writer) is engine.render.gif_writer.
 """
 
 from __future__ import annotations
 
 import collections
-import io
 from concurrent.futures import Future
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -23,6 +21,7 @@ from engine import limits
 
 from .camera import Camera, camera_fit
 from .frames import avatar_frames
+from .gif_writer import GifWriter, encode_run, shared_palette
 from .spec import Style
 
 # Browsers show GIF delays under 20 ms as 100 ms; 30-ish fps is plenty for a preview.
@@ -31,8 +30,6 @@ DEFAULT_GIF_FPS = 30.0
 PALETTE_SAMPLES = 8
 #: Frames asked of the render thread ahead of the one being encoded.
 FRAMES_IN_FLIGHT = 4
-#: GIF stores a frame's delay in centiseconds, in 16 bits.
-MAX_DELAY_MS = 655_350
 #: Frames the render helper is given at a time: a run of the file, its first frame whole.
 #: Runs get shorter (down to MIN_PART_FRAMES) where the helper's frames near this process's,
 #: so that neither waits long for the other at the end.
@@ -114,107 +111,6 @@ def render_images(
         yield i, service.render(job(i))
 
 
-def shared_palette(images, style: Style | None = None):
-    """A 256-colour palette image (mode P) for all of a GIF's frames: median cut over
-    `images` (a few RGB frames), with the style's colours always in."""
-    from PIL import Image
-
-    style = style or Style()
-    rows = [np.asarray(im, np.uint8) for im in images]
-    width = rows[0].shape[1]
-    pure = [style.background, style.bone, style.joint, style.grid, style.shadow, style.contact]
-    strip = np.zeros((8, width, 3), np.uint8)
-    for k, c in enumerate(pure):
-        strip[:, k * width // len(pure) : (k + 1) * width // len(pure)] = c
-    mosaic = np.concatenate([*rows, strip], axis=0)
-    return Image.fromarray(mosaic).quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
-
-
-class GifWriter:
-    """Writes an animated GIF frame by frame with one global palette.
-
-    add(rgb, delay_ms) maps a frame to the palette; only the rectangle that differs from
-    the frame before is stored (disposal 1: leave it in place), and a frame identical to
-    the one before adds its delay to it. flush() writes the frame held back for that;
-    close() ends the file. `frames` counts frames written. header=False writes a run of
-    frames to go on another writer's file (no header, the first frame whole, no end)."""
-
-    def __init__(self, fp, palette, loop: bool = True, header: bool = True):
-        self.fp = fp
-        self.palette = palette
-        self.loop = loop
-        self.header = header
-        self.frames = 0
-        self._previous: np.ndarray | None = None
-        self._pending: tuple[Any, tuple[int, int], int] | None = (
-            None  # (image, offset, delay_ms): held back in case the next repeats it
-        )
-
-    def add(self, rgb: np.ndarray, delay_ms: int) -> None:
-        from PIL import GifImagePlugin, Image
-
-        im = Image.fromarray(np.ascontiguousarray(rgb, dtype=np.uint8)).quantize(
-            palette=self.palette, dither=Image.Dither.NONE
-        )
-        index = np.asarray(im)
-        if self._previous is None:
-            if self.header:
-                info = {"duration": int(delay_ms)}
-                if self.loop:
-                    info["loop"] = 0
-                header, _ = GifImagePlugin.getheader(im, None, info)
-                self.fp.write(b"".join(header))
-            part, offset = im, (0, 0)
-        else:
-            changed = index != self._previous
-            rows = np.flatnonzero(changed.any(axis=1))
-            if not len(rows):  # the same picture: the one before lasts longer
-                assert self._pending is not None  # a frame before this one
-                im0, off0, d0 = self._pending
-                self._pending = (im0, off0, min(d0 + int(delay_ms), MAX_DELAY_MS))
-                return
-            cols = np.flatnonzero(changed.any(axis=0))
-            x0, y0, x1, y1 = int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
-            part, offset = im.crop((x0, y0, x1, y1)), (x0, y0)
-        self._previous = index
-        self.flush()
-        self._pending = (part, offset, int(delay_ms))
-
-    def flush(self) -> None:
-        from PIL import GifImagePlugin
-
-        if self._pending is None:
-            return
-        im, offset, delay = self._pending
-        for chunk in GifImagePlugin.getdata(im, offset, duration=delay, disposal=1):
-            self.fp.write(chunk)
-        self.frames += 1
-        self._pending = None
-
-    def close(self) -> None:
-        self.flush()
-        if self.header:
-            self.fp.write(b";")
-
-
-def encode_run(render, jobs, delays: list[int], palette) -> tuple[bytes, int]:
-    """Frames `jobs` drawn by `render(job)` and encoded as a run of GIF frames (the first
-    one whole; no header, no end): (the bytes, how many frames they hold)."""
-    buf = io.BytesIO()
-    writer = GifWriter(buf, palette, header=False)
-    for job, delay in zip(jobs, delays, strict=True):
-        writer.add(render(job), delay)
-    writer.close()
-    return buf.getvalue(), writer.frames
-
-
-def helper_run(jobs, delays: list[int], palette) -> tuple[bytes, int]:
-    """encode_run in the render helper's process, with its renderer."""
-    from .helper import worker_renderer
-
-    return encode_run(worker_renderer().render, jobs, delays, palette)
-
-
 def render_gif(
     motion,
     out_path,
@@ -269,7 +165,7 @@ def render_gif(
                 return
             stop, end = end, end - length
             jobs = [job(i) for i in idx[end:stop]]
-            runs[end] = (stop, aide.submit(helper_run, jobs, delays[end:stop], palette))
+            runs[end] = (stop, aide.submit_run(jobs, delays[end:stop], palette))
 
     # a few frames in flight: the render thread draws the next ones back to back while this
     # thread encodes (no hand-off between the two per frame, which under the GIL left the

@@ -1,25 +1,30 @@
-"""A second process that renders for this one, so that a long job uses both cores.
+"""A second process that renders for this one, so that a long GIF uses both cores.
 
 EGL allows one renderer per process, and one llvmpipe renderer keeps only about 1.3 of
 two cores busy: its own thread makes the draw calls while the rasterizer threads wait,
 then they rasterize while it waits. So a GIF of a few hundred frames goes faster when a
-second process renders (and encodes) some of its frames.
+second process draws and encodes some of its frames.
 
 `render_helper()` is this process's one helper: `python -m engine.render.helper`, a fresh
 interpreter (nothing of this process's OpenGL state or threads is inherited, and the
 caller's own script is not run again, as multiprocessing's spawn would), warmed up once
 (imports, EGL, shaders) and kept for the life of the process, like `render_service()`.
-`submit(fn, *args)` runs fn(*args) there on its main thread, which owns its Renderer
-(`worker_renderer()`); fn and its arguments go by pickle over the helper's stdin, the
-results come back over its stdout, in order. A helper that fails (it could not start
-OpenGL, or its process ended) is not used again; the caller does that work itself.
+`submit_run(jobs, delays, palette)` has it draw and encode a run of GIF frames
+(gif_writer.encode_run) on its main thread, which owns its Renderer.
+
+Requests and replies are data, never code: each message is a JSON header (the skeleton,
+camera, style and size as plain fields, the delays, the palette's colours) and raw bytes
+(the run's points as float64, or the run's GIF bytes), over the helper's standard input
+and output, in order. A helper that fails (it could not start OpenGL, or its process
+ended) is not used again; the caller does that work itself.
 """
 
 from __future__ import annotations
 
 import collections
+import dataclasses
+import json
 import os
-import pickle
 import queue
 import signal
 import struct
@@ -30,27 +35,73 @@ from concurrent.futures import Future, InvalidStateError
 from pathlib import Path
 from typing import IO, Any
 
-from .renderer import Renderer, RenderError
+import numpy as np
 
-_HEADER = struct.Struct("<Q")
+from .camera import Camera
+from .gif_writer import encode_run
+from .renderer import Renderer, RenderError, RenderJob
+from .spec import Skeleton, Style
+
+_LENGTHS = struct.Struct("<QQ")  # the header's bytes, the payload's bytes
 
 
-def _send(fp: IO[bytes], obj: Any) -> None:
-    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
-    fp.write(_HEADER.pack(len(data)) + data)
+def _send(fp: IO[bytes], header: dict, payload: bytes = b"") -> None:
+    head = json.dumps(header).encode()
+    fp.write(_LENGTHS.pack(len(head), len(payload)) + head + payload)
     fp.flush()
 
 
-def _receive(fp: IO[bytes]) -> Any:
-    """The next message, or None at the end of the stream."""
-    head = fp.read(_HEADER.size)
-    if len(head) < _HEADER.size:
+def _receive(fp: IO[bytes]) -> tuple[dict, bytes] | None:
+    """The next (header, payload), or None at the end of the stream."""
+    lengths = fp.read(_LENGTHS.size)
+    if len(lengths) < _LENGTHS.size:
         return None
-    (size,) = _HEADER.unpack(head)
-    data = fp.read(size)
-    if len(data) < size:
+    n_head, n_payload = _LENGTHS.unpack(lengths)
+    head, payload = fp.read(n_head), fp.read(n_payload)
+    if len(head) < n_head or len(payload) < n_payload:
         return None
-    return pickle.loads(data)
+    return json.loads(head), payload
+
+
+def _rebuilt(cls, fields: dict):
+    """cls(**fields) from JSON, lists back to the tuples the frozen dataclasses hold."""
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
+
+
+def run_request(jobs: list[RenderJob], delays: list[int], palette) -> tuple[dict, bytes]:
+    """The message asking for a run: frames `jobs` (one skeleton, camera, size, style and
+    floor, as a GIF's jobs are), with their `delays`, mapped to `palette` (a mode-P image)."""
+    first = jobs[0]
+    header = {
+        "skeleton": dataclasses.asdict(first.skeleton),
+        "camera": dataclasses.asdict(first.camera),
+        "size": list(first.size),
+        "style": dataclasses.asdict(first.style),
+        "floor": first.floor,
+        "antialias": first.antialias,
+        "points": [len(jobs), *np.shape(first.points)],
+        "delays": [int(d) for d in delays],
+        "palette": palette.getpalette(),
+    }
+    points = np.stack([np.asarray(j.points, np.float64) for j in jobs])
+    return header, points.tobytes()
+
+
+def run_jobs(header: dict, payload: bytes) -> tuple[list[RenderJob], list[int], Any]:
+    """A run's request read back: (jobs, delays, palette)."""
+    from PIL import Image
+
+    skeleton = _rebuilt(Skeleton, header["skeleton"])
+    camera, style = _rebuilt(Camera, header["camera"]), _rebuilt(Style, header["style"])
+    points = np.frombuffer(payload, np.float64).reshape(header["points"])
+    size = (int(header["size"][0]), int(header["size"][1]))
+    jobs = [
+        RenderJob(skeleton, p, camera, size, style, float(header["floor"]), antialias=bool(header["antialias"]))
+        for p in points
+    ]
+    palette = Image.new("P", (1, 1))
+    palette.putpalette(header["palette"])
+    return jobs, [int(d) for d in header["delays"]], palette
 
 
 def usable_cores() -> int:
@@ -62,9 +113,9 @@ def usable_cores() -> int:
 
 class RenderHelper:
     """One warmed-up helper process. `ready` is done (with the helper's pid) once it can
-    render, or fails with the reason it cannot; `submit(fn, *args)` returns the Future of
-    fn(*args) run there (module-level functions and plain data). `failed()` stops it.
-    `answered` counts the tasks it has answered."""
+    render, or fails with the reason it cannot; `submit_run(jobs, delays, palette)` returns
+    the Future of that run's (GIF bytes, frame count). `failed()` stops it. `answered`
+    counts the runs it has answered."""
 
     def __init__(self) -> None:
         root = str(Path(__file__).resolve().parents[2])  # the folder holding this engine package
@@ -88,24 +139,23 @@ class RenderHelper:
     def _read(self) -> None:
         assert self._proc.stdout is not None  # made with stdout=PIPE
         first = _receive(self._proc.stdout)
-        if first is None or first[0] != "ready":
-            why = "it ended before it could render" if first is None else first[1]
+        if first is None or "ready" not in first[0]:
+            why = "it ended before it could render" if first is None else first[0].get("error")
             self.ready.set_exception(RenderError(f"the render helper could not start: {why}"))
-            self.failed()
-            self._proc.wait()
-            return
-        self.ready.set_result(first[1])
-        while (reply := _receive(self._proc.stdout)) is not None:
-            with self._lock:
-                fut = self._waiting.popleft()
-                self.answered += 1
-            try:
-                if reply[0] == "ok":
-                    fut.set_result(reply[1])
-                else:
-                    fut.set_exception(RenderError(f"the render helper: {reply[1]}"))
-            except InvalidStateError:  # cancelled meanwhile: nobody wants it
-                pass
+        else:
+            self.ready.set_result(first[0]["ready"])
+            while (reply := _receive(self._proc.stdout)) is not None:
+                header, payload = reply
+                with self._lock:
+                    fut = self._waiting.popleft()
+                    self.answered += 1
+                try:
+                    if "error" in header:
+                        fut.set_exception(RenderError(f"the render helper: {header['error']}"))
+                    else:
+                        fut.set_result((payload, int(header["frames"])))
+                except InvalidStateError:  # cancelled meanwhile: nobody wants it
+                    pass
         self.failed()
         self._proc.wait()
 
@@ -118,7 +168,8 @@ class RenderHelper:
     def alive(self) -> bool:
         return not self._failed
 
-    def submit(self, fn, *args: Any) -> Future:
+    def submit_run(self, jobs: list[RenderJob], delays: list[int], palette) -> Future:
+        header, payload = run_request(jobs, delays, palette)
         fut: Future = Future()
         with self._lock:
             if self._failed:
@@ -127,7 +178,7 @@ class RenderHelper:
             self._waiting.append(fut)
             try:
                 assert self._proc.stdin is not None  # made with stdin=PIPE
-                _send(self._proc.stdin, (fn, args))
+                _send(self._proc.stdin, header, payload)
             except OSError:  # its process has ended: the reader says so to every waiting Future
                 pass
         return fut
@@ -168,52 +219,41 @@ def render_helper() -> RenderHelper | None:
         return _helper
 
 
-# ---- in the helper's process ----
-
-_worker: Renderer | None = None
-
-
-def worker_renderer() -> Renderer:
-    """In the helper's process: the renderer its tasks draw with."""
-    assert _worker is not None, "worker_renderer() is for tasks running in the render helper"
-    return _worker
-
-
 def serve(inp: IO[bytes], out: IO[bytes]) -> None:
-    """The helper's life: a Renderer, then each (fn, args) read from `inp` answered on
-    `out` with ("ok", result) or ("error", why), until `inp` ends. Requests are read on a
-    thread of their own, so the caller's writes never wait for a frame to be drawn."""
-    global _worker
+    """The helper's life: a Renderer, then each run read from `inp` drawn, encoded and
+    answered on `out`, until `inp` ends. Requests are read on a thread of their own, so
+    the caller's writes never wait for a frame to be drawn."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is for the caller, which stops us
     try:
-        _worker = Renderer()
+        renderer = Renderer()
     except Exception as exc:
-        _send(out, ("error", f"{type(exc).__name__}: {exc}"))
+        _send(out, {"error": f"{type(exc).__name__}: {exc}"})
         return
-    _send(out, ("ready", os.getpid()))
+    _send(out, {"ready": os.getpid()})
     requests: queue.Queue = queue.Queue()
 
     def read() -> None:
         while True:
             try:
                 msg = _receive(inp)
-            except Exception as exc:  # a request that does not unpickle: answered as an error
-                msg = ("bad", exc)
+            except ValueError as exc:  # not JSON: answered as an error
+                msg = ({"bad": str(exc)}, b"")
             requests.put(msg)
             if msg is None:
                 return
 
     threading.Thread(target=read, daemon=True).start()
     while (msg := requests.get()) is not None:
+        header, payload = msg
         try:
-            if msg[0] == "bad":
-                raise msg[1]
-            fn, args = msg
-            reply = ("ok", fn(*args))
+            if "bad" in header:
+                raise ValueError(header["bad"])
+            data, frames = encode_run(renderer.render, *run_jobs(header, payload))
+            reply: tuple[dict, bytes] = ({"frames": frames}, data)
         except Exception as exc:
-            reply = ("error", f"{type(exc).__name__}: {exc}")
+            reply = ({"error": f"{type(exc).__name__}: {exc}"}, b"")
         try:
-            _send(out, reply)
+            _send(out, *reply)
         except OSError:  # the caller has gone
             return
 
@@ -222,6 +262,4 @@ if __name__ == "__main__":
     # the replies get standard output to themselves: anything printed goes to standard error
     replies = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)
-    from engine.render import helper  # this file as the module tasks import, not as __main__
-
-    helper.serve(sys.stdin.buffer, replies)
+    serve(sys.stdin.buffer, replies)
