@@ -8,20 +8,17 @@ words it must not (library advice, temporary names, Python argument syntax).
 
 from __future__ import annotations
 
-import fcntl
 import hashlib
 import json
 import os
-import pty
 import shutil
-import struct
 import subprocess
 import sys
-import termios
 from pathlib import Path
 
 import pytest
 from conftest import CORPUS, SAMPLE_ARCHIVE
+from pty_support import run_on_a_terminal
 
 ROOT = Path(__file__).resolve().parents[1]
 NEVER = ("Traceback", "allow_pickle", ".part", ".tmp", "partial", "Errno", "skeleton='", "char 0")
@@ -287,38 +284,12 @@ def test_archive_init_starts_an_archive_that_daemon_and_ls_accept(tmp_path):
     assert r.returncode == 0 and "already an archive" in r.stdout
 
 
-def _run_on_a_terminal(argv, cwd) -> tuple[int, str]:
-    """Run avatar with stderr on a real pseudo-terminal; returns (status, what the terminal got)."""
-    master, slave = pty.openpty()
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 120, 0, 0))  # 120 columns
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "avatar", *map(str, argv)],
-        cwd=cwd,
-        stdout=subprocess.PIPE,
-        stderr=slave,
-        env={**os.environ, "COLUMNS": "100"},
-    )
-    os.close(slave)
-    chunks = []
-    while True:
-        try:
-            data = os.read(master, 65536)
-        except OSError:
-            break
-        if not data:
-            break
-        chunks.append(data)
-    proc.wait(timeout=120)
-    os.close(master)
-    return proc.returncode, b"".join(chunks).decode(errors="replace")
-
-
 def test_converting_many_files_shows_a_progress_bar_on_a_terminal_only(work, tmp_path):
     into = tmp_path / "into"
     into.mkdir()
-    code, tty = _run_on_a_terminal(["convert", "clip.bvh", "clip2.bvh", "--into", into], work)
+    code, _, tty = run_on_a_terminal(["convert", "clip.bvh", "clip2.bvh", "--into", into], work)
     assert code == 0 and "━" in tty and "2/2" in tty and "converted 2 of 2 files" in tty, tty  # rich's bar
-    code, tty = _run_on_a_terminal(["convert", "clip.bvh", "clip2.bvh", "--into", into, "--quiet"], work)
+    code, _, tty = run_on_a_terminal(["convert", "clip.bvh", "clip2.bvh", "--into", into, "--quiet"], work)
     assert code == 0 and "━" not in tty and "\x1b[" not in tty and "converted 2 of 2 files" in tty, tty
     r = avatar("convert", "clip.bvh", "clip2.bvh", "--into", into, cwd=work)  # not a terminal: no bar
     assert r.returncode == 0 and "\x1b" not in r.stderr and r.stderr.strip() == f"converted 2 of 2 files into {into}"

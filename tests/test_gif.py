@@ -3,20 +3,17 @@ as mapped; and `avatar render` to GIF with its progress bar on a real terminal."
 
 from __future__ import annotations
 
-import fcntl
 import io
 import os
-import pty
-import struct
 import subprocess
 import sys
-import termios
 import time
 
 import numpy as np
 import pytest
 from conftest import SAMPLE_ARCHIVE
 from PIL import Image
+from pty_support import run_on_a_terminal
 
 from engine.render.gif_writer import GifWriter, shared_palette
 
@@ -64,40 +61,10 @@ def test_render_gif_shows_a_progress_bar_on_a_terminal_and_the_gif_reads_back(tm
     except RenderError as exc:
         pytest.skip(f"EGL cannot initialise here: {exc}")
     out = tmp_path / "run.gif"
-    master, slave = pty.openpty()
-    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 120, 0, 0))  # 120 columns
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "avatar",
-            "render",
-            SAMPLE_ARCHIVE / "run" / "run_09_01.bvh",
-            "-o",
-            out,
-            "--size",
-            "80x60",
-            "--stride",
-            "2",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=slave,
-        text=True,
-    )
-    os.close(slave)
-    seen = b""
-    while True:
-        try:
-            data = os.read(master, 65536)
-        except OSError:
-            break
-        if not data:
-            break
-        seen += data
-    stdout, _ = proc.communicate(timeout=120)
-    os.close(master)
-    assert proc.returncode == 0, seen
-    assert "━" in seen.decode(errors="replace") and "writing" in seen.decode(errors="replace")
+    clip = SAMPLE_ARCHIVE / "run" / "run_09_01.bvh"
+    code, stdout, seen = run_on_a_terminal(["render", clip, "-o", out, "--size", "80x60", "--stride", "2"])
+    assert code == 0, seen
+    assert "━" in seen and "writing" in seen
     assert stdout.startswith(f"wrote {out}: 75 frames, 80x60")
     assert Image.open(out).n_frames == 75  # 149 frames, every 2nd
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.gif"]
