@@ -161,6 +161,13 @@ HEADING = Bound("a heading", -3600.0, 3600.0, unit="degrees")
 MAX_PATH_POINTS = 100_000
 PATH_COORDINATE = Bound("a path coordinate", -1e5, 1e5, unit="metres")
 
+# ---- scenes (engine/control/scene.py) ----------------------------------------------------------
+SCENE_COORDINATE = Bound("a scene coordinate", -1e4, 1e4, unit="metres")
+OBSTACLE_SIZE = Bound("an obstacle's size", 0.0, 1e3, low_open=True, unit="metres")
+BODY_RADIUS = Bound("the body radius", 0.0, 5.0, unit="metres")
+CLEARANCE_MARGIN = Bound("the clearance margin", 0.0, 2.0, unit="metres")
+MAX_OBSTACLES = 1000  # the visibility graph grows with the square of the obstacles' corners
+
 # ---- the daemon ---------------------------------------------------------------------------
 QUIET_SECONDS = Bound("the quiet time", 0.0, 3600.0, unit="seconds")
 RESCAN_SECONDS = Bound("the rescan interval", 1.0, 7 * 24 * 3600.0, unit="seconds")
@@ -251,3 +258,11 @@ def check_path_points(points) -> list[tuple[float, float]]:
     if len({*out}) < 2:
         raise InvalidValue(f"a path needs at least two different points to walk along, this one has {len(set(out))}")
     return out
+
+
+def parse_point(text: str, coordinate: Bound = SCENE_COORDINATE) -> tuple[float, float]:
+    """'3,4' or '3, -1.5' -> (3.0, 4.0): a point [x, z] on the ground, each checked against `coordinate`."""
+    x, sep, z = str(text).strip().partition(",")
+    if not sep or not x.strip() or not z.strip() or "," in z:
+        raise InvalidValue(f"a point on the ground looks like 3,4 (x, z in metres), got {text!r}")
+    return coordinate.parse(x), coordinate.parse(z)

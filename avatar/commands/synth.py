@@ -1,4 +1,5 @@
-"""avatar synth DB --frames N --seed S -o OUT.bvh [--onto RIG.bvh] [--steer T:H,... | --follow PATH.json]"""
+"""avatar synth DB --frames N --seed S -o OUT.bvh [--onto RIG.bvh] [--steer T:H,... | --follow PATH.json]
+[--scene SCENE.json [--goal X,Z] [--radius R]]"""
 
 from __future__ import annotations
 
@@ -47,6 +48,26 @@ def add_parser(sub) -> None:
         default=1.2,
         help="with --steer/--follow: walking speed asked, m/s (1.2)",
     )
+    scene = p.add_argument_group("scenes (docs/steering.md): walk to a goal around obstacles")
+    scene.add_argument(
+        "--scene",
+        metavar="SCENE.json",
+        default=None,
+        help="obstacles and a goal on the ground (with --follow: its obstacles)",
+    )
+    scene.add_argument(
+        "--goal",
+        metavar="X,Z",
+        type=checked(validate.parse_point),
+        default=None,
+        help="the goal, metres (the scene's own otherwise)",
+    )
+    scene.add_argument(
+        "--radius",
+        type=value(validate.BODY_RADIUS),
+        default=None,
+        help="the body's radius kept from obstacles, m (0.3)",
+    )
     p.set_defaults(run=run)
 
 
@@ -87,10 +108,14 @@ def run(args) -> int:
     from engine.synthesis import walk as synthesis
     from engine.text import printable
 
-    check_outputs([("-o", args.output)], [args.db, args.follow, args.onto])
+    check_outputs([("-o", args.output)], [args.db, args.follow, args.onto, args.scene])
     db = avdb.load_database(args.db)
     if not db.graph.alive.any():
         raise UsageError(f"{args.db}: the database's graph is empty, nothing to walk (see avatar db info {args.db})")
+    if args.scene is not None or args.goal is not None:
+        return _run_scene(args, db)
+    if args.radius is not None:
+        raise UsageError("--radius is the body's radius among obstacles: give it with --scene or --goal")
     if args.steer or args.follow:
         return _run_steering(args, db)
     if args.start is not None:
@@ -110,24 +135,72 @@ def run(args) -> int:
     return 0
 
 
-def _run_steering(args, db) -> int:
-    """--steer / --follow: engine.control.controller (docs/steering.md)."""
+def _load_follow(args):
+    from avatar.errors import UsageError
+    from engine.control.paths import PathError, load_path
+
+    try:
+        follow = load_path(args.follow)
+    except PathError as exc:
+        raise PathError(
+            f"--follow {exc}; a path file is a JSON list of [x, z] points in metres, e.g. [[0, 0], [2, 0], [2, 3]]"
+        ) from None
+    if follow.length <= 0:
+        raise UsageError(f"--follow {args.follow}: a path needs at least two different points to walk along")
+    return follow
+
+
+def _run_scene(args, db) -> int:
+    """--scene [--goal] [--follow]: engine.control.navigator (docs/steering.md, "Scenes")."""
     from avatar.errors import UsageError
     from avatar.outputs import written
-    from engine.control.paths import PathError, load_path
+    from engine.control.navigator import scene_run
+    from engine.control.planner import DEFAULT_RADIUS
+    from engine.control.scene import Scene, SceneError, load_scene
+    from engine.text import printable
+
+    if args.steer is not None:
+        raise UsageError("--scene walks to a goal or along --follow; it does not take --steer")
+    if args.follow is not None and args.goal is not None:
+        raise UsageError("--goal and --follow: give one (a drawn path ends where it ends)")
+    scene = Scene()
+    if args.scene is not None:
+        try:
+            scene = load_scene(args.scene)
+        except SceneError as exc:
+            raise SceneError(f"--scene {exc}") from None
+    follow = _load_follow(args) if args.follow is not None else None
+    radius = DEFAULT_RADIUS if args.radius is None else args.radius
+    where = printable(args.scene) if args.scene is not None else "--goal"
+    try:
+        walk, lines = scene_run(
+            db,
+            scene,
+            frames=args.frames,
+            goal=args.goal,
+            follow=follow,
+            radius=radius,
+            speed=args.speed,
+            seed=args.seed,
+        )
+    except SceneError as exc:
+        raise SceneError(f"{where}: {exc}") from None
+    run = walk.run
+    with written(args.output, check_bvh(run.motion.num_frames)) as tmp:
+        say = save_motion(run.motion, tmp, args.onto)
+    for line in lines:
+        print(printable(line))
+    print(f"wrote {printable(args.output)}: {run.motion.num_frames} frames, {run.jumps} transitions{say}")
+    return 0
+
+
+def _run_steering(args, db) -> int:
+    """--steer / --follow: engine.control.controller (docs/steering.md)."""
+    from avatar.outputs import written
     from engine.control.runs import scripted_run
     from engine.text import printable
 
-    follow = None
-    if args.follow is not None:
-        try:
-            follow = load_path(args.follow)
-        except PathError as exc:
-            raise PathError(
-                f"--follow {exc}; a path file is a JSON list of [x, z] points in metres, e.g. [[0, 0], [2, 0], [2, 3]]"
-            ) from None
-        if follow.length <= 0:
-            raise UsageError(f"--follow {args.follow}: a path needs at least two different points to walk along")
+    follow = _load_follow(args) if args.follow is not None else None
     run, lines = scripted_run(db, steer=args.steer, follow=follow, frames=args.frames, seed=args.seed, speed=args.speed)
     with written(args.output, check_bvh(run.motion.num_frames)) as tmp:
         say = save_motion(run.motion, tmp, args.onto)
