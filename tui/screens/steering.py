@@ -6,7 +6,8 @@ mouse click on the map) drops a point, Backspace takes the last one back, f walk
 the path, c clears it. The engine's SteeringController plays one database frame per
 1/30 s of the injected clock; a goal change makes it decide at once, so the avatar
 answers within a few frames. The map shows the desired heading (yellow) and the
-actual one (cyan), the trail walked and the path.
+actual one (cyan), the trail walked and the path. Scene mode (o): obstacles and a goal the
+avatar walks to around them (tui/screens/steering_scene.py).
 
 The map is tui/widgets/steering_map.py (its names stay importable from here); path
 mode's actions are the `PathLaying` mixin in tui/screens/steering_path.py.
@@ -50,6 +51,7 @@ from ..widgets.steering_map import (  # noqa: F401  (the map's names stay import
 )
 from ..widgets.viewport import Viewport
 from .steering_path import PathLaying
+from .steering_scene import SceneEditing
 
 if TYPE_CHECKING:
     from engine.control.controller import SteeringController
@@ -64,7 +66,7 @@ MAX_FRAMES_PER_TICK = 8
 TRAIL = 600
 
 
-class SteeringScreen(PathLaying, Screen):
+class SteeringScreen(SceneEditing, PathLaying, Screen):
     DEFAULT_CSS = """
     #steer-side { width: 46; padding: 0 1; border-left: solid $panel; }
     #steer-side SteeringMap { height: 1fr; }
@@ -85,6 +87,15 @@ class SteeringScreen(PathLaying, Screen):
         Binding("plus,equals_sign", "zoom(0.8)", "Map zoom in", show=False),
         Binding("minus", "zoom(1.25)", "Map zoom out", show=False),
         Binding("escape", "leave_path_mode", "Steer mode", show=False),
+        # scene mode (tui/screens/steering_scene.py)
+        Binding("o", "scene_mode", "Obstacles", show=False),
+        Binding("t", "shape", "Circle/box", show=False),
+        Binding("left_square_bracket", "size(-1)", "Smaller", show=False),
+        Binding("right_square_bracket", "size(1)", "Larger", show=False),
+        Binding("x,delete", "remove", "Remove obstacle", show=False),
+        Binding("w", "walk_to_cursor", "Walk to the cursor", show=False),
+        Binding("ctrl+s", "save_scene", "Save scene", show=False),
+        Binding("ctrl+o", "load_scene", "Load scene", show=False),
     ]
 
     def __init__(self, view_args: dict, **kwargs) -> None:
@@ -171,6 +182,7 @@ class SteeringScreen(PathLaying, Screen):
         self.frames_played = 0
         self._t0 = self.clock()
         self.following = None
+        self.navigator = None
         self.note = f"{m.num_frames} frames ({len(m.range_starts)} clips with mirrors)"
         self._height = 1.8 / max(m.unit, 1e-9)
         self.show_state()
@@ -195,6 +207,8 @@ class SteeringScreen(PathLaying, Screen):
             due = MAX_FRAMES_PER_TICK
         pose = None
         for _ in range(due):
+            if self.navigator is not None:
+                self.navigator.update()
             pose = self.controller.step()
             self.frames_played += 1
             self.trail.append(self.controller.position.copy())
@@ -203,7 +217,8 @@ class SteeringScreen(PathLaying, Screen):
             del self.trail[: len(self.trail) - TRAIL]
         if self.following is not None and self.controller.path_done:
             self.following = None
-            self.note = "path walked"
+            self.note = self.walk_done_note()
+            self.stop_walk()
         assert pose is not None  # due > 0 frames were played
         self.show_pose(*pose)
         self.show_map()
@@ -246,16 +261,17 @@ class SteeringScreen(PathLaying, Screen):
             return
         path = np.array(self.path_points) if self.path_points else None
         if self.following is not None and not self.path_points:
-            path = self.following.points
-        centre = self.cursor if self.path_mode else c.position
+            path = self.following.points if self.navigator is None else self.navigator.path.points
+        centre = self.cursor if self.path_mode or self.scene_mode else c.position
         self.query_one(SteeringMap).set_scene(
             centre,
             trail=np.array(self.trail) if self.trail else None,
             path=path,
-            cursor=self.cursor if self.path_mode else None,
+            cursor=self.cursor if self.path_mode or self.scene_mode else None,
             position=c.position,
             heading=c.heading,
             desired=c.desired_heading,
+            scene=self.scene,
         )
 
     def show_state(self) -> None:
@@ -264,6 +280,8 @@ class SteeringScreen(PathLaying, Screen):
         mode = (
             "path mode: lay points"
             if self.path_mode
+            else "scene mode: obstacles and a goal"
+            if self.scene_mode
             else ("walking the path" if self.following is not None else "steer mode")
         )
         t.append(mode + "\n", style="bold")
@@ -291,12 +309,20 @@ class SteeringScreen(PathLaying, Screen):
                 t.append(f"path {c.path_progress:.1f} / {self.following.length:.1f} m\n")
             if self.path_mode:
                 t.append(f"{len(self.path_points)} points, cursor {self.cursor[0]:+.1f}, {self.cursor[1]:+.1f} m\n")
+        if self.scene_state():
+            t.append(self.scene_state() + "\n")
         if self.note:
             t.append(printable(self.note) + "\n", style="dim")
-        if self.path_mode:
+        if self.scene_mode:
+            t.append(
+                "arrows move · Enter/click place · t circle/box · [ ] size · x/click remove · w/right-click go"
+                " · ctrl+s save · ctrl+o load · Esc steer",
+                style="dim",
+            )
+        elif self.path_mode:
             t.append("arrows move · Enter/click drop · Backspace undo · f walk · c clear · Esc steer", style="dim")
         else:
-            t.append("←/→ turn · ↑/↓ faster/slower · space stop · m path mode", style="dim")
+            t.append("←/→ turn · ↑/↓ faster/slower · space stop · m path mode · o obstacles", style="dim")
         self.query_one("#steer-state", Static).update(t)
 
     # ---- steer mode ---------------------------------------------------------------------
@@ -307,29 +333,30 @@ class SteeringScreen(PathLaying, Screen):
         if heading is not None:
             self._pending_answer = (self.frames_played, c.heading, float(_wrap(heading)))
         self.following = None
+        self.stop_walk()
         c.steer(heading=heading, speed=speed)
         self.show_state()
 
     def action_left(self) -> None:
-        if self.path_mode:
+        if self.path_mode or self.scene_mode:
             self._move_cursor(CURSOR_STEP, 0.0)  # +X is left, as the map shows it
         elif self.controller is not None:
             self._steer(heading=self.controller.desired_heading + TURN_STEP)
 
     def action_right(self) -> None:
-        if self.path_mode:
+        if self.path_mode or self.scene_mode:
             self._move_cursor(-CURSOR_STEP, 0.0)
         elif self.controller is not None:
             self._steer(heading=self.controller.desired_heading - TURN_STEP)
 
     def action_up(self) -> None:
-        if self.path_mode:
+        if self.path_mode or self.scene_mode:
             self._move_cursor(0.0, CURSOR_STEP)
         elif self.controller is not None:
             self._steer(speed=self.controller.desired_speed + SPEED_STEP)
 
     def action_down(self) -> None:
-        if self.path_mode:
+        if self.path_mode or self.scene_mode:
             self._move_cursor(0.0, -CURSOR_STEP)
         elif self.controller is not None:
             self._steer(speed=max(0.0, self.controller.desired_speed - SPEED_STEP))

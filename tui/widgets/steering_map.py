@@ -1,6 +1,8 @@
 """The steering screen's top-down map (tui/screens/steering.py): the ground seen from
 above with a 1 m grid, the trail walked, the path being laid or walked, the cursor, and
-two arrows from the avatar, the desired heading (yellow) and the actual one (cyan).
+two arrows from the avatar, the desired heading (yellow) and the actual one (cyan); with a
+scene, its obstacles (brown, the ground the body's radius keeps clear of around them darker)
+and its goal (magenta).
 
 `draw_steering_map` makes the image (numpy, testable without a terminal); `SteeringMap`
 shows it in half-block cells and turns mouse clicks into ground points.
@@ -27,6 +29,9 @@ CURSOR_C = np.array([255, 255, 255], dtype=np.uint8)
 DESIRED_C = np.array([255, 210, 80], dtype=np.uint8)
 ACTUAL_C = np.array([90, 210, 255], dtype=np.uint8)
 AVATAR_C = np.array([255, 120, 120], dtype=np.uint8)
+OBSTACLE_C = np.array([150, 95, 60], dtype=np.uint8)  # a scene's obstacles (engine.control.scene)
+HALO_C = np.array([62, 52, 52], dtype=np.uint8)  # the ground within the body's radius of one
+GOAL_C = np.array([255, 80, 200], dtype=np.uint8)
 
 
 def heading_vector(h: float) -> np.ndarray:
@@ -90,6 +95,8 @@ def draw_steering_map(
     heading=None,
     desired=None,
     arrow: float = 1.5,
+    scene=None,
+    radius: float = 0.3,
 ) -> tuple[np.ndarray, MapView]:
     """(height, width, 3) image of the ground seen from above, and its MapView."""
     view = MapView(centre, span, width, height)
@@ -107,6 +114,8 @@ def draw_steering_map(
         _, y = view.to_pixels([[0.0, gz]])
         if 0 <= y[0] < height:
             img[y[0], :] = GRID
+    if scene is not None:
+        draw_scene(img, view, scene, radius)
     if trail is not None and len(trail) > 1:
         draw_polyline(img, view, trail, TRAIL_C)
     if path is not None and len(path):
@@ -119,6 +128,8 @@ def draw_steering_map(
         if heading is not None:
             draw_polyline(img, view, [position, np.asarray(position) + arrow * 0.8 * heading_vector(heading)], ACTUAL_C)
         draw_dot(img, view, position, AVATAR_C, 1)
+    if scene is not None and scene.goal is not None:
+        draw_dot(img, view, scene.goal, GOAL_C, 2)
     if cursor is not None:
         x, y = view.to_pixels(cursor)
         for d in range(-2, 3):
@@ -126,6 +137,21 @@ def draw_steering_map(
                 ok = (xx >= 0) & (xx < width) & (yy >= 0) & (yy < height)
                 img[yy[ok], xx[ok]] = CURSOR_C
     return img, view
+
+
+def draw_scene(img, view: MapView, scene, radius: float) -> None:
+    """A scene's obstacles (engine.control.scene.Scene): each pixel whose centre is inside one,
+    and the halo within `radius` of one."""
+    if not scene.obstacles:
+        return
+    from engine.control.scene import clearance
+
+    h, w = img.shape[:2]
+    py, px = np.mgrid[0:h, 0:w]
+    world = view.to_world(px.ravel() + 0.5, py.ravel() + 0.5)
+    d = clearance(scene, world.T)[0].reshape(h, w)
+    img[(d > 0) & (d < radius)] = HALO_C
+    img[d <= 0] = OBSTACLE_C
 
 
 class SteeringMap(Widget):
@@ -136,6 +162,13 @@ class SteeringMap(Widget):
     """
 
     class Clicked(Message):
+        def __init__(self, point: np.ndarray) -> None:
+            super().__init__()
+            self.point = point
+
+    class AltClicked(Message):
+        """A right click (scene mode: the goal there)."""
+
         def __init__(self, point: np.ndarray) -> None:
             super().__init__()
             self.point = point
@@ -169,7 +202,8 @@ class SteeringMap(Widget):
             self._strips = self._draw()
         assert self.view is not None  # _draw sets it
         # one cell is one pixel wide and two pixels tall
-        self.post_message(self.Clicked(self.view.to_world(event.x + 0.5, 2 * event.y + 1.0)))
+        point = self.view.to_world(event.x + 0.5, 2 * event.y + 1.0)
+        self.post_message(self.AltClicked(point) if event.button == 3 else self.Clicked(point))
 
 
 __all__ = [
@@ -182,10 +216,14 @@ __all__ = [
     "DESIRED_C",
     "ACTUAL_C",
     "AVATAR_C",
+    "OBSTACLE_C",
+    "HALO_C",
+    "GOAL_C",
     "heading_vector",
     "MapView",
     "draw_polyline",
     "draw_dot",
     "draw_steering_map",
+    "draw_scene",
     "SteeringMap",
 ]
