@@ -18,7 +18,9 @@ time, and a 600-frame scene synthesis against a plain --follow of the same path.
 - Synthesis: 600 frames of `scene_run` (plan, navigate, re-plan) against `scripted_run`'s
   plain follow of the same planned path, same database object, best of 3 each.
 
-Usage: .venv/bin/python bench/scenes.py [--scenes 50] [--seed 28]
+Usage: .venv/bin/python bench/scenes.py [--scenes 50] [--seed 28] [--figure docs/img/scene_walks.png]
+(--figure: a top view of two walks, the first scene to its goal and a drawn path through
+obstacles, for docs/steering.md)
 """
 
 from __future__ import annotations
@@ -62,14 +64,69 @@ def scenes(n: int, seed: int):
     return out, redrawn
 
 
+def figure(db, scene, path: str) -> None:
+    """Two walks seen from above: `scene` to its goal, and a straight drawn path through obstacles."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle, FancyBboxPatch, Rectangle
+
+    from engine.control.paths import path_from_points
+    from engine.control.scene import Scene, box, circle
+
+    drawn = path_from_points([[0, 0], [0, 8]])
+    second = Scene((circle(0.2, 2.6, 0.7), box(-1.6, 5.0, 1.2, 5.6)))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 5.6))
+    for ax, sc, follow, title in (
+        (axes[0], scene, None, "--scene: to the goal around 3-8 obstacles"),
+        (axes[1], second, drawn, "--follow a straight line --scene: around what it crosses"),
+    ):
+        w, _ = scene_run(db, sc, frames=450, follow=follow, radius=RADIUS, seed=0)
+        for ob in sc.obstacles:
+            v = ob.values
+            if ob.kind == "circle":
+                ax.add_patch(Circle(v[:2], v[2], color="#96603c"))
+                ax.add_patch(Circle(v[:2], v[2] + RADIUS, fill=False, ls="--", color="#96603c", lw=0.8))
+            else:
+                ax.add_patch(Rectangle(v[:2], v[2] - v[0], v[3] - v[1], color="#96603c"))
+                ax.add_patch(
+                    FancyBboxPatch(
+                        v[:2], v[2] - v[0], v[3] - v[1], boxstyle=f"round,pad={RADIUS}", fill=False, ls="--",
+                        color="#96603c", lw=0.8,
+                    )
+                )  # fmt: skip
+        if follow is not None:
+            ax.plot(*follow.points.T, ":", color="0.5", label="path drawn")
+        ax.plot(*w.route.points.T, color="#3a9a50", lw=1.5, label="planned (radius + margin)")
+        ax.plot(*w.root.T, color="#1f3b73", lw=1.0, label="root walked")
+        ax.plot(*w.route.points[-1], "*", color="#d0309a", ms=14, label="goal")
+        ax.set_title(
+            f"{title}\nnearest {w.min_clearance:.2f} m (radius {RADIUS}), goal {w.goal_distance:.2f} m", fontsize=9
+        )
+        ax.set_aspect("equal")
+        ax.invert_xaxis()  # +X to the left, as the TUI's map (forward up)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("z (m)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper left", fontsize=8)
+    axes[1].legend(loc="center right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    print(f"wrote {path}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--scenes", type=int, default=50)
     ap.add_argument("--seed", type=int, default=28)
     ap.add_argument("--frames", type=int, default=450)
+    ap.add_argument("--figure", default=None)
     args = ap.parse_args()
     db = database()
     todo, redrawn = scenes(args.scenes, args.seed)
+    if args.figure:
+        figure(db, todo[0][0], args.figure)
     print(f"{len(todo)} scenes (seed {args.seed}; {redrawn} drawn again: no way through), {args.frames} frames each")
     rows = []
     t0 = time.perf_counter()

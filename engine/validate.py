@@ -166,7 +166,7 @@ SCENE_COORDINATE = Bound("a scene coordinate", -1e4, 1e4, unit="metres")
 OBSTACLE_SIZE = Bound("an obstacle's size", 0.0, 1e3, low_open=True, unit="metres")
 BODY_RADIUS = Bound("the body radius", 0.0, 5.0, unit="metres")
 CLEARANCE_MARGIN = Bound("the clearance margin", 0.0, 2.0, unit="metres")
-MAX_OBSTACLES = 1000  # the visibility graph grows with the square of the obstacles' corners
+MAX_OBSTACLES = 200  # the visibility graph grows with the square of the corners: 200 scattered obstacles plan in ~6 s
 
 # ---- the daemon ---------------------------------------------------------------------------
 QUIET_SECONDS = Bound("the quiet time", 0.0, 3600.0, unit="seconds")

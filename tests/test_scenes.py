@@ -128,7 +128,7 @@ def test_no_way_through_and_a_goal_inside_an_obstacle_are_refused_clearly():
     with pytest.raises(
         NoWayThrough,
         match=r"no way through from \(6.00, 6.00\) to the goal \(0.00, 0.00\): "
-        r"obstacles 1, 2, 3, 4, 5, 6, 7, 8, 9, 10 wall it in for a body of radius 0.3 m",
+        r"obstacles 1, 2, 3, 4, 5, 6, 7, 8, 9, 10 wall in the goal for a body of radius 0.3 m",
     ):
         plan_path(ring, (6, 6), (0, 0))
     # a gap of 0.5 m: too narrow for 0.6 m of body; a smaller body passes (with a smaller margin)
@@ -186,6 +186,32 @@ def test_a_drawn_path_through_an_obstacle_goes_around_it(walk_run_db):
     assert walk.route.length > 8.2
 
 
+@pytest.mark.parametrize("mode", ["goal", "follow"])
+def test_pushed_off_its_path_the_walker_replans_and_still_keeps_clear(walk_run_db, mode):
+    from engine.control.controller import SteeringController
+    from engine.control.navigator import SCENE_SETTINGS, Navigator, route_around
+
+    _, db = walk_run_db
+    sc = Scene((circle(0.0, 4.0, 0.6), box(-3.0, 6.0, -0.8, 6.5)), goal=(0.0, 8.0))
+    planner = Planner(sc, RADIUS)
+    drawn = path_from_points([[0, 0], [0, 8]])
+    route = planner.plan((0, 0), sc.goal) if mode == "goal" else route_around(planner, drawn)
+    ctrl = SteeringController(db, SCENE_SETTINGS, heading=0.0, seed=3)
+    nav = Navigator(ctrl, planner, route)
+    trail = []
+    for i in range(400):
+        if i == 45:  # a shove: 0.5 m to the side, away from the circle
+            side = np.array([np.sign(ctrl.position[0]) or 1.0, 0.0]) * 0.5
+            ctrl.position = ctrl.position + side
+            ctrl.sim_position = ctrl.sim_position + side
+        nav.update()
+        ctrl.step()
+        trail.append(ctrl.position.copy())
+    assert nav.replans >= 1 and len(nav.replan_seconds) == nav.replans
+    assert clearance(sc, np.array(trail))[0].min() >= RADIUS
+    assert np.linalg.norm(trail[-1] - np.array(sc.goal)) <= 0.5
+
+
 def avatar(*args):
     return subprocess.run(
         [sys.executable, "-m", "avatar", *map(str, args)], cwd=ROOT, capture_output=True, text=True, timeout=300
@@ -222,7 +248,7 @@ def test_synth_scene_on_the_command_line(walk_run_db, tmp_path):
                                                 {"box": [2.6, -2, 3, 2.4]}, {"box": [-3, -2.4, 3, -2]}],
                                   "goal": [5, 5]}))  # fmt: skip
     for args, message in (
-        (("--scene", walled), "no way through from (0.00, 0.00) to the goal (5.00, 5.00): obstacles 1, 2, 3, 4"),
+        (("--scene", walled), "to the goal (5.00, 5.00): obstacles 1, 2, 3, 4 wall in the start for a body"),
         (("--scene", scene, "--goal", "0.3,3"), "the goal (0.30, 3.00) is inside obstacle 1"),
         (("--scene", scene, "--goal", "1,x"), "--goal: a scene coordinate must be a number"),
         (("--goal", "2,2", "--radius", "9"), "--radius: the body radius must be a number from 0 to 5 metres"),
@@ -298,40 +324,56 @@ def test_steering_screen_places_an_obstacle_and_the_walk_goes_around_it(walk_run
             c = screen.controller
             start = c.position.copy()
             ahead = np.array([np.sin(c.heading), np.cos(c.heading)])
+            themap = screen.query_one("#steer-map")
+
+            async def click(point, button=1):
+                await pilot.pause()
+                x, y = themap.view.to_pixels([point])
+                await pilot.click("#steer-map", offset=(int(x[0]), int(y[0]) // 2), button=button)
+
             await pilot.press("o")  # scene mode: the cursor 2.5 m ahead
             assert screen.scene_mode
-            await pilot.press("enter")  # a circle of 0.6 m there
-            assert len(screen.scene.obstacles) == 1
-            obstacle = np.array(screen.scene.obstacles[0].values[:2])
-            np.testing.assert_allclose(obstacle, start + 2.5 * ahead, atol=1e-9)
-            await pilot.press("t", "enter")  # a box on top: one click on it removes it again
-            assert screen.shape == "box" and len(screen.scene.obstacles) == 2
-            screen.scene_click(obstacle)
+            await click(start + 2.5 * ahead)  # a click on empty ground places a circle of 0.6 m
             assert len(screen.scene.obstacles) == 1 and screen.scene.obstacles[0].kind == "circle"
-            # the goal behind it, straight ahead: w walks there
-            screen.cursor = start + 5.5 * ahead
-            await pilot.press("w")
+            obstacle = np.array(screen.scene.obstacles[0].values[:2])
+            assert np.linalg.norm(obstacle - (start + 2.5 * ahead)) < 0.3
+            await pilot.press("t", "enter")  # Enter places a box at the cursor (where the click was)
+            assert screen.shape == "box" and len(screen.scene.obstacles) == 2
+            await click(screen.cursor)  # a click on an obstacle removes it (the one placed last)
+            assert len(screen.scene.obstacles) == 1 and screen.scene.obstacles[0].kind == "circle"
+            # a right click behind it sets the goal and walks there
+            await click(start + 5.5 * ahead, button=3)
             assert screen.navigator is not None, screen.note
             goal = np.array(screen.scene.goal)
+            assert np.linalg.norm(goal - (start + 5.5 * ahead)) < 0.3
             straight = clearance(screen.scene, start + np.linspace(0, 1, 50)[:, None] * (goal - start))[0]
             assert straight.min() < 0  # the straight way runs through the obstacle
-            trail = []
             for _ in range(24):
                 play(0.5)
-                trail.append(c.position.copy())
                 if screen.navigator is None:
                     break
             assert "goal reached" in screen.note, screen.note
             assert np.linalg.norm(c.position - goal) <= 0.5
             d = clearance(screen.scene, np.array(screen.trail))[0]
-            assert d.min() >= RADIUS, d.min()
-            # saved and loaded back
+            assert d.min() >= RADIUS, d.min()  # it went around
+            text = screen.query_one("#steer-state").render().plain
+            assert "scene: 1 obstacles" in text and "goal reached" in text
+            # saved, removed, loaded back: it walks to the file's goal again
+            saved = screen.scene
             await pilot.press("ctrl+s")
             await pilot.pause()
-            inp = app.screen.query_one("#answer")
-            inp.value = str(tmp_path / "scene.json")
+            app.screen.query_one("#answer").value = str(tmp_path / "scene.json")
             await pilot.press("enter")
             assert await until(pilot, lambda: (tmp_path / "scene.json").exists())
-            assert load_scene(tmp_path / "scene.json") == screen.scene
+            assert load_scene(tmp_path / "scene.json") == saved
+            screen.cursor = obstacle
+            await pilot.press("x")
+            assert screen.scene.obstacles == ()
+            await pilot.press("ctrl+o")
+            await pilot.pause()
+            app.screen.query_one("#answer").value = str(tmp_path / "scene.json")
+            await pilot.press("enter")
+            assert await until(pilot, lambda: screen.scene == saved)
+            assert "loaded" in screen.note
 
     asyncio.run(run())

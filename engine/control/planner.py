@@ -11,6 +11,8 @@ the body's radius plus a clearance margin (shapely for the geometry, networkx fo
 - Per goal, one networkx Dijkstra from the goal gives every corner its distance to it; a plan
   from a start is then the corners the start sees, min(|start - v| + to_goal[v]), and the chain of
   next corners: a re-plan costs one vectorised visibility test of the start against the corners.
+- Visibility is one vectorised STRtree query of the segments against the grown obstacles (each
+  shrunk by 1e-6 m, so touching a corner or running along an edge is clear), in chunks.
 - A start or goal inside the grown obstacles (but clear of the body's own radius) leaves or
   reaches them by the nearest point of their boundary.
 
@@ -34,6 +36,7 @@ DEFAULT_RADIUS = 0.3  # m, the body's radius
 DEFAULT_MARGIN = 0.15  # m, kept beyond the radius: path following cuts corners (docs/steering.md)
 TIGHT_MARGIN = 0.03  # m, tried when the margin closes every way through
 EPS = 1e-6
+CHUNK = 1 << 18  # segments tested at once
 
 
 class NoWayThrough(SceneError):
@@ -86,6 +89,9 @@ class Planner:
         self.union = shapely.unary_union(shapes) if shapes else shapely.Polygon()
         self.blocked = self.union.buffer(-EPS) if shapes else self.union
         shapely.prepare(self.blocked)
+        # visibility is tested against each grown obstacle near a segment (an STRtree), not the union
+        self._shrunk = shapely.buffer(np.array(shapes, dtype=object), -EPS) if shapes else np.zeros(0, dtype=object)
+        self._tree = shapely.STRtree(self._shrunk)
         self.boundary = self.union.boundary
         # the corners, with each one's neighbours along its ring (for the tangency test)
         pts, prev, nxt = [], [], []
@@ -118,10 +124,14 @@ class Planner:
         """(K,) whether segments a -> b (K, 2) miss the grown obstacles' interior."""
         import shapely
 
-        if len(a) == 0 or self.blocked.is_empty:
-            return np.ones(len(a), dtype=bool)
-        lines = shapely.linestrings(np.stack((a, b), axis=1))
-        return ~shapely.intersects(lines, self.blocked)
+        out = np.ones(len(a), dtype=bool)
+        if len(a) == 0 or len(self._shrunk) == 0:
+            return out
+        for lo in range(0, len(a), CHUNK):
+            lines = shapely.linestrings(np.stack((a[lo : lo + CHUNK], b[lo : lo + CHUNK]), axis=1))
+            hit = self._tree.query(lines, predicate="intersects")[0]
+            out[lo + hit] = False
+        return out
 
     def _corner_graph(self) -> Any:
         import networkx as nx
@@ -131,13 +141,16 @@ class Planner:
         g.add_nodes_from(range(n))
         if n < 2:
             return g
-        i, j = np.triu_indices(n, 1)
-        keep = self._tangent(i, self.corners[j]) & self._tangent(j, self.corners[i])
-        i, j = i[keep], j[keep]
-        ok = self._clear(self.corners[i], self.corners[j])
-        i, j = i[ok], j[ok]
-        w = np.linalg.norm(self.corners[i] - self.corners[j], axis=1)
-        g.add_weighted_edges_from(zip(i.tolist(), j.tolist(), w.tolist(), strict=True))
+        for first in range(0, n - 1, max(1, CHUNK // n)):  # rows of the pair matrix, CHUNK pairs at a time
+            rows = np.arange(first, min(first + max(1, CHUNK // n), n - 1))
+            i = np.repeat(rows, n - 1 - rows)
+            j = np.concatenate([np.arange(r + 1, n) for r in rows])
+            keep = self._tangent(i, self.corners[j]) & self._tangent(j, self.corners[i])
+            i, j = i[keep], j[keep]
+            ok = self._clear(self.corners[i], self.corners[j])
+            i, j = i[ok], j[ok]
+            w = np.linalg.norm(self.corners[i] - self.corners[j], axis=1)
+            g.add_weighted_edges_from(zip(i.tolist(), j.tolist(), w.tolist(), strict=True))
         return g
 
     def _seen_from(self, p: np.ndarray) -> np.ndarray:
@@ -208,21 +221,25 @@ class Planner:
         raise NoWayThrough(self._walled_in(start, goal))
 
     def _walled_in(self, start: np.ndarray, goal: np.ndarray) -> str:
-        """Which obstacles close the way, in words."""
+        """Which obstacles close the way, around which of the two ends, in words."""
         import shapely
 
         which: set[int] = set()
+        ends: set[str] = set()
         for poly in getattr(self.union, "geoms", [self.union]):
-            if any(shapely.Polygon(r).contains(shapely.Point(p)) for r in poly.interiors for p in (start, goal)) or (
-                poly.contains(shapely.Point(start)) or poly.contains(shapely.Point(goal))
-            ):
-                for k, ob in enumerate(self.scene.obstacles):
-                    if Planner(Scene((ob,)), self.radius, self.margin).union.intersects(poly):
-                        which.add(k + 1)
+            for ring in poly.interiors:
+                hole = shapely.Polygon(ring)
+                inside = [
+                    name for name, p in (("the start", start), ("the goal", goal)) if hole.contains(shapely.Point(p))
+                ]
+                if inside:
+                    ends.update(inside)
+                    which.update(int(k) + 1 for k in np.flatnonzero(shapely.intersects(self._shrunk, poly)))
         names = ", ".join(str(k) for k in sorted(which)) or "the obstacles"
+        around = " and ".join(sorted(ends, reverse=True)) or "one end"
         return (
             f"no way through from {_describe_point(start)} to the goal {_describe_point(goal)}: obstacles {names} "
-            f"wall it in for a body of radius {self.radius:g} m (--radius); open a gap of at least "
+            f"wall in {around} for a body of radius {self.radius:g} m (--radius); open a gap of at least "
             f"{2 * self.radius:g} m or make the body smaller"
         )
 

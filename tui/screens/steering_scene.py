@@ -273,11 +273,12 @@ class SceneEditing:
                 return
             self.scene_file = path
             self.scene_mode = True
-            self.note = f"loaded {path}: {len(self.scene.obstacles)} obstacles" + (
-                ", walking to its goal" if self.scene.goal is not None else ""
-            )
             self.stop_walk()
-            self._start_walk()
+            self.note = ""
+            self._start_walk()  # to the file's goal, if it has one
+            self.note = f"loaded {path}: {len(self.scene.obstacles)} obstacles" + (
+                f"; {self.note}" if self.note else ""
+            )
             self._redraw()
 
         self.app.push_screen(  # type: ignore[attr-defined]
