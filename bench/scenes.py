@@ -16,7 +16,8 @@ time, and a 600-frame scene synthesis against a plain --follow of the same path.
   in the same run: building the planner anew and planning (what a re-plan would cost without
   the kept visibility graph).
 - Synthesis: 600 frames of `scene_run` (plan, navigate, re-plan) against `scripted_run`'s
-  plain follow of the same planned path, same database object, best of 3 each.
+  plain follow of the same planned path, same database object, best of 3 each; then the same
+  two through `avatar synth --scene` / `--follow` end to end (a saved .avdb), best of 3.
 
 Usage: .venv/bin/python bench/scenes.py [--scenes 50] [--seed 28] [--figure docs/img/scene_walks.png]
 (--figure: a top view of two walks, the first scene to its goal and a drawn path through
@@ -47,9 +48,10 @@ RADIUS = 0.3
 
 
 def database():
+    """(the motion database, its steering matching database)."""
     paths = sorted((ROOT / "archive" / "walk").glob("*.bvh")) + sorted((ROOT / "archive" / "run").glob("*.bvh"))
     db = create_database([(p.stem, engine.load_bvh(p)) for p in paths], Settings(fps=30))
-    return matching_database_for(db)
+    return db, matching_database_for(db)
 
 
 def scenes(n: int, seed: int):
@@ -109,9 +111,8 @@ def figure(db, scene, path: str) -> None:
         ax.set_xlabel("x (m)")
         ax.set_ylabel("z (m)")
         ax.grid(alpha=0.3)
-    axes[0].legend(loc="upper left", fontsize=8)
-    axes[1].legend(loc="center right", fontsize=8)
-    fig.tight_layout()
+    fig.legend(*axes[1].get_legend_handles_labels(), loc="lower center", ncol=4, fontsize=9)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
     fig.savefig(path, dpi=100)
     print(f"wrote {path}")
 
@@ -123,7 +124,7 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=450)
     ap.add_argument("--figure", default=None)
     args = ap.parse_args()
-    db = database()
+    raw, db = database()
     todo, redrawn = scenes(args.scenes, args.seed)
     if args.figure:
         figure(db, todo[0][0], args.figure)
@@ -201,7 +202,40 @@ def main() -> None:
         scripted_run(db, follow=route, frames=600, seed=0)
         follow_t.append(time.perf_counter() - t)
     a, b = min(scene_t), min(follow_t)
-    print(f"600 frames: scene synthesis {a:.3f} s, plain --follow of its path {b:.3f} s: {a / b:.2f}x (target <= 2x)")
+    print(
+        f"600 frames in process: scene synthesis {a:.3f} s, plain follow of its path {b:.3f} s: "
+        f"{a / b:.2f}x (target <= 2x)"
+    )
+    cli(raw, sc, route)
+
+
+def cli(raw, scene, route) -> None:
+    """The same through the command line, end to end (start-up, loading, imports, writing)."""
+    import json
+    import subprocess
+    import tempfile
+
+    from engine.control.scene import save_scene
+    from engine.graph import avdb
+
+    with tempfile.TemporaryDirectory() as tmp:
+        db_path, scene_path, path_path = f"{tmp}/wr.avdb", f"{tmp}/scene.json", f"{tmp}/path.json"
+        avdb.save_database(raw, db_path)
+        save_scene(scene, scene_path)
+        with open(path_path, "w") as fh:
+            json.dump(route.points.tolist(), fh)
+        common = [sys.executable, "-m", "avatar", "synth", db_path, "--frames", "600", "-o", f"{tmp}/out.bvh"]
+        times: dict[str, list[float]] = {"scene": [], "follow": []}
+        for _ in range(3):
+            for name, extra in (("scene", ["--scene", scene_path]), ("follow", ["--follow", path_path])):
+                t = time.perf_counter()
+                subprocess.run(common + extra, cwd=ROOT, check=True, capture_output=True)
+                times[name].append(time.perf_counter() - t)
+    a, b = min(times["scene"]), min(times["follow"])
+    print(
+        f"600 frames, avatar synth end to end: --scene {a:.3f} s, --follow of the same path {b:.3f} s: "
+        f"{a / b:.2f}x (target <= 2x)"
+    )
 
 
 if __name__ == "__main__":

@@ -33,6 +33,11 @@ if TYPE_CHECKING:
 SIZES = (0.25, 0.4, 0.6, 0.9, 1.3, 2.0)  # m: a circle's radius, half a box's side
 
 
+def _import_planner() -> None:
+    import networkx  # noqa: F401
+    import shapely  # noqa: F401
+
+
 class SceneEditing:
     """The steering screen's scene-mode actions."""
 
@@ -69,6 +74,8 @@ class SceneEditing:
         self.scene_mode = not self.scene_mode
         if self.scene_mode:
             self.path_mode = False
+            # the planner's libraries load off the event loop while obstacles are placed (~0.5 s)
+            self.run_worker(_import_planner, thread=True, group="scene-imports")  # type: ignore[attr-defined]
             if self.controller is not None:
                 self.cursor = self.controller.position + 2.5 * heading_vector(self.controller.heading)
         self._redraw()
