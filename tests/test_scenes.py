@@ -348,6 +348,15 @@ def test_steering_screen_places_an_obstacle_and_the_walk_goes_around_it(walk_run
             assert np.linalg.norm(goal - (start + 5.5 * ahead)) < 0.3
             straight = clearance(screen.scene, start + np.linspace(0, 1, 50)[:, None] * (goal - start))[0]
             assert straight.min() < 0  # the straight way runs through the obstacle
+            play(1.0)
+            # a small circle dropped on the way ahead while it walks: it plans again from where it is
+            before = screen.navigator
+            await pilot.press("left_square_bracket", "left_square_bracket", "t")
+            assert screen.shape == "circle"
+            screen.cursor = path_point_at(before.path, c.path_progress + 1.6)
+            await pilot.press("enter")
+            assert len(screen.scene.obstacles) == 2 and screen.navigator is not before
+            assert clearance(screen.scene, screen.navigator.path.points)[0].min() >= RADIUS
             for _ in range(24):
                 play(0.5)
                 if screen.navigator is None:
@@ -357,7 +366,7 @@ def test_steering_screen_places_an_obstacle_and_the_walk_goes_around_it(walk_run
             d = clearance(screen.scene, np.array(screen.trail))[0]
             assert d.min() >= RADIUS, d.min()  # it went around
             text = screen.query_one("#steer-state").render().plain
-            assert "scene: 1 obstacles" in text and "goal reached" in text
+            assert "scene: 2 obstacles" in text and "goal reached" in text
             # saved, removed, loaded back: it walks to the file's goal again
             saved = screen.scene
             await pilot.press("ctrl+s")
@@ -366,8 +375,9 @@ def test_steering_screen_places_an_obstacle_and_the_walk_goes_around_it(walk_run
             await pilot.press("enter")
             assert await until(pilot, lambda: (tmp_path / "scene.json").exists())
             assert load_scene(tmp_path / "scene.json") == saved
-            screen.cursor = obstacle
-            await pilot.press("x")
+            for point in (obstacle, screen.scene.obstacles[1].values[:2]):
+                screen.cursor = np.array(point)
+                await pilot.press("x")
             assert screen.scene.obstacles == ()
             await pilot.press("ctrl+o")
             await pilot.pause()

@@ -232,8 +232,12 @@ def scene_run(
     when = f"at {walk.arrived / db.fps:.2f} s" if walk.arrived is not None else "not within 0.5 m"
     lines.append(
         f"goal ({route.points[-1][0]:g}, {route.points[-1][1]:g}): reached {when}, {walk.goal_distance:.2f} m from it "
-        f"at the end; walked {walk.walked:.2f} m; nearest obstacle {walk.min_clearance:.2f} m "
-        f"({walk.collisions} frames nearer than the radius)"
+        f"at the end; walked {walk.walked:.2f} m; "
+        + (
+            f"nearest obstacle {walk.min_clearance:.2f} m ({walk.collisions} frames nearer than the radius)"
+            if scene.obstacles
+            else "no obstacles"
+        )
     )
     lines.append(f"{run.jumps} jumps in {run.searches} searches over {frames} frames")
     return walk, lines

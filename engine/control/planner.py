@@ -245,11 +245,16 @@ class Planner:
 
 
 def plan_path(
-    scene: Scene, start, goal, radius: float = DEFAULT_RADIUS, margin: float = DEFAULT_MARGIN
+    scene: Scene,
+    start,
+    goal,
+    radius: float = DEFAULT_RADIUS,
+    margin: float = DEFAULT_MARGIN,
+    start_name: str = "the start",
 ) -> tuple[Planner, Path]:
     """Check start and goal, then plan with `margin`, or half of it, or TIGHT_MARGIN when a larger
     margin closes every way: (the planner used, the path). SceneError / NoWayThrough otherwise."""
-    check_point(scene, start, radius, "the start")
+    check_point(scene, start, radius, start_name)
     check_point(scene, goal, radius, "the goal")
     margins = [m for m in (margin, 0.5 * margin) if m > TIGHT_MARGIN] + [min(margin, TIGHT_MARGIN)]
     for k, m in enumerate(margins):

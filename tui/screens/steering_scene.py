@@ -202,7 +202,7 @@ class SceneEditing:
         from engine.control.scene import SceneError
 
         try:
-            planner, route = plan_path(sc, c.position, sc.goal)
+            planner, route = plan_path(sc, c.position, sc.goal, start_name="the avatar")
         except SceneError as exc:
             self.stop_walk()
             self.following = None
