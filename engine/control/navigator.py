@@ -12,7 +12,7 @@ SteeringController and an engine.control.planner.Planner. Before each frame `upd
   REPLAN_DISTANCE it re-plans from where it is (to the goal, or back to the drawn path
   REJOIN metres ahead of its progress) and follows the new path.
 
-`goal_route` is the path to a goal; `route_around` makes a drawn path collision-free
+A route is the planner's path to a goal, or `route_around`: a drawn path made collision-free
 (points inside the grown obstacles dropped, each crossing segment replaced by the planner's
 detour). `scene_run` is what `avatar synth DB --scene SCENE.json [--goal X,Z | --follow PATH.json]`
 plays, with its report lines.
@@ -80,10 +80,6 @@ def speed_profile(path: Path, speed: float) -> SpeedProfile:
     return SpeedProfile(s, v)
 
 
-def goal_route(planner: Planner, start, goal) -> Path:
-    return planner.plan(start, goal)
-
-
 def route_around(planner: Planner, path: Path) -> Path:
     """A drawn path made collision-free: its points inside the grown obstacles left out, and each
     stretch between kept points that crosses them replaced by the planner's way around."""
@@ -98,7 +94,7 @@ def route_around(planner: Planner, path: Path) -> Path:
         check_point(planner.scene, pts[-1], planner.radius, "the path's end")
         keep = np.concatenate([keep, pts[-1:]])  # an end in the margin is reached from its edge
     out = [keep[0]]
-    clear = planner._clear(keep[:-1], keep[1:])
+    clear = planner.segments_clear(keep[:-1], keep[1:])
     for k in range(len(keep) - 1):
         if clear[k]:
             out.append(keep[k + 1])
@@ -270,7 +266,6 @@ __all__ = [
     "SCENE_SETTINGS",
     "SpeedProfile",
     "speed_profile",
-    "goal_route",
     "route_around",
     "Navigator",
     "SceneWalk",

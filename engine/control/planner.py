@@ -120,7 +120,7 @@ class Planner:
         cb = d[..., 0] * b[..., 1] - d[..., 1] * b[..., 0]
         return ca * cb >= -1e-12
 
-    def _clear(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    def segments_clear(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """(K,) whether segments a -> b (K, 2) miss the grown obstacles' interior."""
         import shapely
 
@@ -147,7 +147,7 @@ class Planner:
             j = np.concatenate([np.arange(r + 1, n) for r in rows])
             keep = self._tangent(i, self.corners[j]) & self._tangent(j, self.corners[i])
             i, j = i[keep], j[keep]
-            ok = self._clear(self.corners[i], self.corners[j])
+            ok = self.segments_clear(self.corners[i], self.corners[j])
             i, j = i[ok], j[ok]
             w = np.linalg.norm(self.corners[i] - self.corners[j], axis=1)
             g.add_weighted_edges_from(zip(i.tolist(), j.tolist(), w.tolist(), strict=True))
@@ -160,7 +160,7 @@ class Planner:
             return np.zeros(0, dtype=int)
         idx = np.arange(n)
         idx = idx[self._tangent(idx, p)]
-        return idx[self._clear(np.broadcast_to(p, (len(idx), 2)), self.corners[idx])]
+        return idx[self.segments_clear(np.broadcast_to(p, (len(idx), 2)), self.corners[idx])]
 
     def _goal_tree(self, goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N,) each corner's distance to the goal (inf: walled off) and its next corner (-1: the goal)."""
@@ -206,7 +206,7 @@ class Planner:
         goal = np.asarray(goal, float)
         s, lead = self._free_point(start)
         g, tail = self._free_point(goal)
-        if self._clear(s[None], g[None])[0]:
+        if self.segments_clear(s[None], g[None])[0]:
             return path_from_points([start, *lead, *tail[::-1], goal])
         to_goal, nxt = self._goal_tree(g)
         seen = self._seen_from(s)
