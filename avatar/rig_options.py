@@ -50,11 +50,17 @@ def put_on_rig(motion, rig_path: str | None, skeleton="human"):
         raise engine.ConversionError(f"--onto {rig_path}: {exc}") from None
 
 
-def save(motion, path, report) -> None:
-    """Write the motion; on a rig (report not None), with the rig's own channel layout."""
-    import engine
+def save(motion, path, report, name: str | None = None) -> None:
+    """Write the motion in the format the name of `path` asks for (engine.export.formats: BVH,
+    glTF, FBX); on a rig (report not None), with the rig's own channel layout, and its
+    units and axes turned into glTF's metres and +Y up."""
+    from engine.export.formats import save_motion
 
-    engine.save_bvh(motion, path, keep_channels=report is not None)
+    if report is None:
+        save_motion(motion, path, name=name)
+    else:
+        r = report.rig
+        save_motion(motion, path, name=name, keep_channels=True, metres_per_unit=r.scale, axes=r.axes)
 
 
 def rig_summary(report, rig_path: str) -> str:

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Set up a fresh Debian 12 machine for avatar: Debian libraries, a venv, the package.
 #   scripts/setup.sh run    what `make run` needs (EGL/Mesa for the renderer)
-#   scripts/setup.sh test   also what the tests need (ImageMagick, tmux, Blender; Xvfb, xterm, xwd, kitty)
+#   scripts/setup.sh test   also what the tests need (ImageMagick, tmux, Blender; Xvfb, xterm, xwd, kitty;
+#                           python3-numpy for Blender's glTF importer; Node and the glTF-Validator)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mode=${1:-run}
@@ -30,6 +31,9 @@ step() {
 
 debs=(libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri libgles2 libgbm1)
 [[ $mode == test ]] && debs+=(libosmesa6 imagemagick tmux blender xvfb xterm x11-apps kitty)
+[[ $mode == test ]] && debs+=(python3-numpy) # Blender's glTF importer needs it
+# Node for the glTF-Validator: Debian's, unless a node with npm is there already
+[[ $mode == test ]] && ! command -v npm >/dev/null && debs+=(nodejs npm)
 
 missing=()
 for d in "${debs[@]}"; do
@@ -65,4 +69,19 @@ if [[ ! -f $stamp || $(cat "$stamp") != "$want" ]]; then
     "$VENV/bin/python" -m pip install -q -e ".$extra"
   echo "$want" > "$stamp"
   echo "setup: ready (pip's log: $log)"
+fi
+
+# the Node tools the tests run (tests/node/package.json, pinned by its package-lock.json):
+# the Khronos glTF-Validator, into tests/node/node_modules (gitignored)
+if [[ $mode == test ]]; then
+  lock=tests/node/package-lock.json
+  nstamp=tests/node/node_modules/.avatar-installed
+  if ! command -v npm >/dev/null; then
+    echo "setup: npm is missing (the glTF tests need it); run:  sudo apt-get install -y nodejs npm" >&2
+  elif [[ ! -f $nstamp || $(cat "$nstamp") != $(sha256sum "$lock" | cut -c1-16) ]]; then
+    log=$(mktemp -t avatar-npm.XXXXXX)
+    step "installing the glTF-Validator (npm ci in tests/node)" npm ci --prefix tests/node --no-audit --no-fund
+    sha256sum "$lock" | cut -c1-16 > "$nstamp"
+    rm -f "$log"
+  fi
 fi

@@ -103,7 +103,10 @@ def _lint_imports(cwd):
 def test_lint_imports_keeps_every_layer_contract():
     out = _lint_imports(ROOT)
     assert out.returncode == 0, out.stdout + out.stderr
-    assert "3 kept, 0 broken" in out.stdout
+    import tomllib
+
+    contracts = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"]
+    assert f"{len(contracts)} kept, 0 broken" in out.stdout
 
 
 @pytest.mark.parametrize(

@@ -1,4 +1,4 @@
-"""avatar convert IN.bvh|IN.amc OUT.bvh | IN... --into FOLDER
+"""avatar convert IN.bvh|IN.amc OUT.bvh|OUT.glb|OUT.gltf|OUT.fbx | IN... --into FOLDER
 [--asf Y.asf] [--fps N] [--skeleton NAME] [--onto RIG.bvh] [--report] [--npz]"""
 
 from __future__ import annotations
@@ -14,7 +14,8 @@ def add_parser(sub) -> None:
         "convert",
         help="convert BVH files to the maximal skeleton (names, rest pose, units, axes, frame rate)",
         description="Convert a BVH file to one target skeleton: canonical joint names, T rest pose, "
-        "metres, +Y up, +Z forward; optionally resampled. Writes OUT.bvh (and OUT.npz with --npz); "
+        "metres, +Y up, +Z forward; optionally resampled. Writes OUT.bvh, or OUT.glb/OUT.gltf (glTF 2.0) or "
+        "OUT.fbx (through Blender; docs/export.md), and OUT.npz with --npz; "
         "with --into FOLDER, converts each IN.bvh to FOLDER/IN.bvh.",
     )
     p.add_argument(
@@ -48,6 +49,7 @@ def jobs(args) -> list[tuple[str, str]]:
 
     from avatar.errors import UsageError
     from avatar.outputs import check_outputs
+    from engine.export.formats import check_can_write
 
     if args.into is not None:
         folder = Path(args.into)
@@ -65,6 +67,8 @@ def jobs(args) -> list[tuple[str, str]]:
             outputs.append(("the --npz file", str(npz_path(out))))
     inputs = [i for i, _ in pairs] + ([args.onto] if args.onto else []) + ([args.asf] if args.asf else [])
     check_outputs(outputs, inputs)
+    for _, out in pairs:
+        check_can_write(out)  # FBX needs Blender: say so before any work
     return pairs
 
 
@@ -108,19 +112,6 @@ def format_report(report, source_names) -> list[str]:
     return lines
 
 
-def check_bvh(frames: int, joints: int):
-    """A check for avatar.outputs.written: the file reads back with these counts."""
-
-    def check(path) -> None:
-        import engine
-
-        back = engine.load_bvh(path)
-        if back.num_frames != frames or back.num_joints != joints:
-            raise ValueError(f"read back {back.num_frames} frames, {back.num_joints} joints")
-
-    return check
-
-
 def check_npz(frames: int):
     def check(path) -> None:
         import numpy as np
@@ -139,15 +130,18 @@ def load_input(args, path: str):
 
 def convert_one(args, src_path: str, out_path: str) -> list[str]:
     """Convert one file; returns the lines to print."""
+    from pathlib import Path
+
     from avatar.outputs import written
+    from engine.export.formats import check_written
     from engine.retarget.maximal import convert
     from engine.text import printable
 
     src = load_input(args, src_path)
     out, report = convert(src, skeleton=args.skeleton, fps=args.fps)
     out, onto_report = rig_options.put_on_rig(out, args.onto, args.skeleton)
-    with written(out_path, check_bvh(out.num_frames, out.num_joints)) as tmp:
-        rig_options.save(out, tmp, onto_report)
+    with written(out_path, check_written(out_path, out.num_frames, out.num_joints)) as tmp:
+        rig_options.save(out, tmp, onto_report, name=Path(out_path).stem)
     names = [out_path]
     if args.npz:
         with written(npz_path(out_path), check_npz(out.num_frames)) as tmp:

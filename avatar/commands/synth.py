@@ -1,4 +1,5 @@
-"""avatar synth DB --frames N --seed S -o OUT.bvh [--onto RIG.bvh] [--steer T:H,... | --follow PATH.json]"""
+"""avatar synth DB --frames N --seed S -o OUT.bvh|.glb|.gltf|.fbx [--onto RIG.bvh]
+[--steer T:H,... | --follow PATH.json]"""
 
 from __future__ import annotations
 
@@ -29,7 +30,12 @@ def add_parser(sub) -> None:
         default=None,
         help="frames to follow a clip after a jump (default: the blend window)",
     )
-    p.add_argument("-o", "--output", required=True, help="the BVH file to write")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        help="the file to write: OUT.bvh, OUT.glb or OUT.gltf (glTF 2.0), OUT.fbx (through Blender; docs/export.md)",
+    )
     p.add_argument(
         "--onto", metavar="RIG.bvh", default=None, help="write the motion on this rig's skeleton (docs/onto.md)"
     )
@@ -50,44 +56,42 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
-def check_bvh(frames: int):
-    def check(path) -> None:
-        import engine
-
-        back = engine.load_bvh(path)
-        if back.num_frames != frames:
-            raise ValueError(f"read back {back.num_frames} frames")
-
-    return check
-
-
-def save_motion(motion, output: str | os.PathLike[str], rig_path: str | None) -> str:
-    """Write `motion` (maximal skeleton) to `output`, on the rig of `rig_path` when given;
-    returns what to add to the summary line. The rig's errors are BvhError/ConversionError."""
+def save_motion(motion, output: str | os.PathLike[str], rig_path: str | None, name: str | None = None) -> str:
+    """Write `motion` (maximal skeleton) to `output` in the format its name asks for (BVH,
+    glTF, FBX: engine.export.formats), on the rig of `rig_path` when given; returns what to
+    add to the summary line. The rig's errors are BvhError/ConversionError."""
     import engine
+    from engine.export.formats import save_motion as save_as
 
     if rig_path is None:
-        engine.save_bvh(motion, output)
+        save_as(motion, output, name=name)
         return ""
     from engine.retarget.rig import onto
     from engine.text import printable
 
     out, report = onto(motion, engine.load_bvh(rig_path))
-    engine.save_bvh(out, output, keep_channels=True)
+    save_as(out, output, name=name, keep_channels=True, metres_per_unit=report.rig.scale, axes=report.rig.axes)
     return (
         f", on the rig {printable(str(rig_path))} ({report.rig.convention}: {len(report.rig.mapping)} of "
         f"{out.num_joints} joints driven, {len(report.kept)} at rest)"
     )
 
 
+def _stem(output: str) -> str:
+    """What a glTF or FBX file calls its motion: the output's own name, not the temporary one's."""
+    return os.path.splitext(os.path.basename(output))[0] or "motion"
+
+
 def run(args) -> int:
     from avatar.errors import UsageError
     from avatar.outputs import check_outputs, written
+    from engine.export.formats import check_can_write, check_written
     from engine.graph import avdb
     from engine.synthesis import walk as synthesis
     from engine.text import printable
 
     check_outputs([("-o", args.output)], [args.db, args.follow, args.onto])
+    check_can_write(args.output)
     db = avdb.load_database(args.db)
     if not db.graph.alive.any():
         raise UsageError(f"{args.db}: the database's graph is empty, nothing to walk (see avatar db info {args.db})")
@@ -103,8 +107,8 @@ def run(args) -> int:
             )
     path = synthesis.random_walk(db, args.frames, args.seed, args.start, args.min_dwell)
     motion = synthesis.render_path(db, path)
-    with written(args.output, check_bvh(motion.num_frames)) as tmp:
-        say = save_motion(motion, tmp, args.onto)
+    with written(args.output, check_written(args.output, motion.num_frames)) as tmp:
+        say = save_motion(motion, tmp, args.onto, name=_stem(args.output))
     jumps = int((path[1:] != path[:-1] + 1).sum())
     print(f"wrote {printable(args.output)}: {len(path)} frames, {motion.num_joints} joints, {jumps} transitions{say}")
     return 0
@@ -116,6 +120,7 @@ def _run_steering(args, db) -> int:
     from avatar.outputs import written
     from engine.control.paths import PathError, load_path
     from engine.control.runs import scripted_run
+    from engine.export.formats import check_written
     from engine.text import printable
 
     follow = None
@@ -129,8 +134,8 @@ def _run_steering(args, db) -> int:
         if follow.length <= 0:
             raise UsageError(f"--follow {args.follow}: a path needs at least two different points to walk along")
     run, lines = scripted_run(db, steer=args.steer, follow=follow, frames=args.frames, seed=args.seed, speed=args.speed)
-    with written(args.output, check_bvh(run.motion.num_frames)) as tmp:
-        say = save_motion(run.motion, tmp, args.onto)
+    with written(args.output, check_written(args.output, run.motion.num_frames)) as tmp:
+        say = save_motion(run.motion, tmp, args.onto, name=_stem(args.output))
     for line in lines:
         print(printable(line))
     print(f"wrote {printable(args.output)}: {run.motion.num_frames} frames, {run.jumps} transitions{say}")

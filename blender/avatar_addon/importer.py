@@ -16,10 +16,10 @@ _PATCHED = "_avatar_open_without_U"
 
 
 def scene_clear() -> None:
-    """Remove every object, armature and action (a clean scene for the next import)."""
+    """Remove every object, armature, action, mesh and material (a clean scene for the next import)."""
     for obj in list(bpy.data.objects):
         bpy.data.objects.remove(obj, do_unlink=True)
-    for coll in (bpy.data.armatures, bpy.data.actions):
+    for coll in (bpy.data.armatures, bpy.data.actions, bpy.data.meshes, bpy.data.materials):
         for item in list(coll):
             coll.remove(item)
 
