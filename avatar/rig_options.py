@@ -52,15 +52,10 @@ def put_on_rig(motion, rig_path: str | None, skeleton="human"):
 
 def save(motion, path, report, name: str | None = None) -> None:
     """Write the motion in the format the name of `path` asks for (engine.export.formats: BVH,
-    glTF, FBX); on a rig (report not None), with the rig's own channel layout, and its
-    units and axes turned into glTF's metres and +Y up."""
+    glTF, FBX); on a rig (report not None), in the rig's channel layout, units and axes."""
     from engine.export.formats import save_motion
 
-    if report is None:
-        save_motion(motion, path, name=name)
-    else:
-        r = report.rig
-        save_motion(motion, path, name=name, keep_channels=True, metres_per_unit=r.scale, axes=r.axes)
+    save_motion(motion, path, name=name, rig=None if report is None else report.rig)
 
 
 def rig_summary(report, rig_path: str) -> str:

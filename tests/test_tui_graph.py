@@ -144,6 +144,21 @@ def test_synthesis_random_walk_is_seeded_and_choice_mode_takes_a_transition(arch
             await pilot.press("enter")
             assert await until(pilot, seconds=15.0, predicate=lambda: on_rig.is_file())
             assert engine.load_bvh(on_rig).names == engine.load_bvh(rig).names
+            # and as glTF (docs/export.md)
+            glb = tmp_path / "synth.glb"
+            await pilot.press("w")
+            app.screen.query_one("#answer").value = str(glb)
+            await pilot.press("enter")
+            assert await until(  # the rig question offers the last rig
+                pilot,
+                predicate=lambda: app.screen.query("#answer") and app.screen.query_one("#answer").value == str(rig),
+            )
+            app.screen.query_one("#answer").value = ""  # the maximal skeleton
+            await pilot.press("enter")
+            assert await until(pilot, seconds=15.0, predicate=lambda: glb.is_file())
+            from engine.export.gltf import read_gltf_summary
+
+            assert read_gltf_summary(glb).frames == len(screen.live.frames)
 
     asyncio.run(run())
 

@@ -70,7 +70,7 @@ def save_motion(motion, output: str | os.PathLike[str], rig_path: str | None, na
     from engine.text import printable
 
     out, report = onto(motion, engine.load_bvh(rig_path))
-    save_as(out, output, name=name, keep_channels=True, metres_per_unit=report.rig.scale, axes=report.rig.axes)
+    save_as(out, output, name=name, rig=report.rig)
     return (
         f", on the rig {printable(str(rig_path))} ({report.rig.convention}: {len(report.rig.mapping)} of "
         f"{out.num_joints} joints driven, {len(report.kept)} at rest)"

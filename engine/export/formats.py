@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -18,6 +19,7 @@ from engine.motion import Motion
 
 SUFFIXES = {".glb": "gltf", ".gltf": "gltf", ".fbx": "fbx"}
 WRITABLE = ".bvh, .glb, .gltf or .fbx"
+SAVE_SUFFIXES = (".bvh", ".glb", ".gltf", ".fbx")  # what a save dialog takes
 
 
 def kind_of(path: str | os.PathLike) -> str:
@@ -33,34 +35,37 @@ def check_can_write(path: str | os.PathLike) -> None:
         require_blender(path)
 
 
+class RigUnits(Protocol):
+    """What the writers need of a rig: engine.retarget.maximal.MappingReport has both."""
+
+    @property
+    def scale(self) -> float: ...  # metres per unit of the rig
+
+    @property
+    def axes(self) -> tuple: ...  # 3x3 rows: the rig's world -> +Y up, +Z forward
+
+
 def save_motion(
-    motion: Motion,
-    path: str | os.PathLike,
-    *,
-    name: str | None = None,
-    keep_channels: bool = False,
-    metres_per_unit: float = 1.0,
-    axes: np.ndarray | tuple | None = None,
+    motion: Motion, path: str | os.PathLike, *, name: str | None = None, rig: RigUnits | None = None
 ) -> None:
-    """Write `motion` in the format `path` names. keep_channels: BVH keeps the motion's channel
-    layout (a rig's own); metres_per_unit and axes: how its units and axes become glTF's
-    metres and +Y up (a rig's MappingReport.scale and .axes; the maximal skeleton's are 1
-    and the identity). name: what the glTF/FBX calls the motion (default: the file's stem)."""
+    """Write `motion` in the format `path` names. rig: the motion is on a user's rig (the
+    OntoReport's .rig): BVH keeps the rig's channel layout, and glTF/FBX turn its units and
+    axes into metres and +Y up. name: what a glTF/FBX calls the motion (default: the file's stem)."""
     kind = kind_of(path)
     if kind == "bvh":
         from engine.bvh.writer import save_bvh
 
-        save_bvh(motion, path, keep_channels=keep_channels)
+        save_bvh(motion, path, keep_channels=rig is not None)
         return
-    A = None if axes is None else np.asarray(axes, float)
+    scale, axes = (1.0, None) if rig is None else (float(rig.scale), np.asarray(rig.axes, float))
     if kind == "gltf":
         from .gltf import save_gltf
 
-        save_gltf(motion, path, metres_per_unit, A, name=name)
+        save_gltf(motion, path, scale, axes, name=name)
     else:
         from .fbx import save_fbx
 
-        save_fbx(motion, path, metres_per_unit, A, name=name)
+        save_fbx(motion, path, scale, axes, name=name)
 
 
 def check_written(path: str | os.PathLike, frames: int, joints: int | None = None) -> Callable[[Path], None]:

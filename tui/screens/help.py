@@ -55,7 +55,7 @@ The clip's joint tree: each joint's canonical name (or *unmapped*), channels and
 `← →` turn left / right, `↑ ↓` faster / slower, `space` stop, `r` reset. `m` path mode: arrows move the cursor on the top-down map, `enter` (or a mouse click) drops a point, `backspace` undoes one, `c` clears, `f` walks the path, `esc` back to steering; `+` `-` zoom the map.
 
 ## Synthesis
-`n` new random walk (seed shown; `e` to set it), `m` choice mode on / off, `1`–`9` take that upcoming transition, `w` save the motion as BVH (then: a rig to write it onto, or empty for the maximal skeleton).
+`n` new random walk (seed shown; `e` to set it), `m` choice mode on / off, `1`–`9` take that upcoming transition, `w` save the motion as BVH, glTF (`.glb`, `.gltf`) or FBX (`.fbx`, through Blender) (then: a rig to write it onto, or empty for the maximal skeleton).
 """
 
 

@@ -1,7 +1,7 @@
 """Synthesis screen: random walks through the database (the seed shown and settable)
 and choice mode after Lee et al. 2002: the top-k upcoming transitions, each with its
 probability and a small top-down preview of its root path, taken with keys 1-9.
-`w` saves the generated motion as BVH."""
+`w` saves the generated motion as BVH, glTF or FBX (docs/export.md)."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ from textual.containers import Horizontal, Vertical
 from textual.screen import Screen
 from textual.widgets import Header, Static
 
+from engine.export.formats import SAVE_SUFFIXES, WRITABLE
 from engine.text import printable
 
 from .. import graph
@@ -70,7 +71,7 @@ class SynthesisScreen(Screen):
         Binding("n", "randomize", "Random walk"),
         Binding("e", "seed", "Seed"),
         Binding("m", "choice_mode", "Choice mode"),
-        Binding("w", "save", "Save BVH"),
+        Binding("w", "save", "Save"),
         *[Binding(str(i), f"pick({i - 1})", f"Take {i}", show=False) for i in range(1, 10)],
     ]
 
@@ -248,22 +249,16 @@ class SynthesisScreen(Screen):
         def save(path: str, rig: str | None) -> None:
             if rig is None:  # Esc on the rig question: nothing is written
                 return
-            import engine
+            from engine.export.formats import kind_of
 
-            try:
-                motion, keep = item.motion, False
-                if rig:
-                    from engine.retarget.rig import onto
-
-                    motion, keep = onto(motion, engine.load_bvh(rig))[0], True
-                    self.rig_path = rig
-                engine.save_bvh(motion, path, keep_channels=keep)
-            except Exception as exc:
-                self.show_state(f"cannot save: {exc}")
-                return
+            if rig:
+                self.rig_path = rig
             where = f" on the rig {rig}" if rig else ""
-            self.show_state(f"saved {path}{where}")
-            self.app.notify(printable(f"wrote {path}{where}"), title="Saved")
+            if kind_of(path) != "fbx":
+                self._write(item.motion, path, rig, where)
+                return
+            self.show_state(f"writing {path} through Blender...")  # seconds: off the event loop
+            self.run_worker(lambda: self._write(item.motion, path, rig, where, thread=True), thread=True, group="save")
 
         def done(path: str | None) -> None:
             if path:
@@ -281,12 +276,33 @@ class SynthesisScreen(Screen):
         default = str(Path.cwd() / f"synth_seed{self.seed}.bvh")
         self.app.push_screen(
             AskDialog(
-                "Save the generated motion as BVH:",
+                "Save the generated motion as .bvh, .glb or .gltf (glTF 2.0), or .fbx (through Blender):",
                 default,
-                validate=lambda v: "" if v.endswith(".bvh") else "the name must end in .bvh",
+                validate=lambda v: "" if v.lower().endswith(SAVE_SUFFIXES) else "the name must end in " + WRITABLE,
             ),
             done,
         )
+
+    def _write(self, motion, path: str, rig: str, where: str, thread: bool = False) -> None:
+        """Write the motion (onto `rig` when given) in the format `path` names (engine.export.formats);
+        say what happened. thread: called from a worker thread (FBX runs Blender for seconds)."""
+        import engine
+        from engine.export.formats import save_motion
+
+        say = self.app.call_from_thread if thread else (lambda f, *a, **k: f(*a, **k))
+        try:
+            if rig:
+                from engine.retarget.rig import onto
+
+                motion, report = onto(motion, engine.load_bvh(rig))
+                save_motion(motion, path, name=Path(path).stem, rig=report.rig)
+            else:
+                save_motion(motion, path, name=Path(path).stem)
+        except Exception as exc:
+            say(self.show_state, f"cannot save: {exc}")
+            return
+        say(self.show_state, f"saved {path}{where}")
+        say(self.app.notify, printable(f"wrote {path}{where}"), title="Saved")
 
     # ---- the session -------------------------------------------------------------------
     def on_database_ready(self, message: DatabaseReady) -> None:
