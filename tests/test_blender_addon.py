@@ -141,6 +141,13 @@ def addon_report(tmp_path_factory):
                 "onto": str(RIG),
                 "bvh_path": str(work / "onto.bvh"),
             },
+            "fbx": {
+                "filepath": str(db),
+                "frames": 30,
+                "seed": 5,
+                "bvh_path": str(work / "fbx.bvh"),
+                "fbx_path": str(work / "from_addon.fbx"),
+            },
             "missing": {"filepath": str(work / "missing.avdb"), "frames": 10, "seed": 1},
             "garbage": {"filepath": str(bad), "frames": 10, "seed": 1},
             "no_command": {
@@ -208,6 +215,22 @@ def test_operator_writes_the_motion_onto_a_rig(addon_report):
     assert motion.names == engine.load_bvh(RIG).names
     dump = {"frames": len(arm["keyed_frames"]), "frame_start": run["frame_start"], "frame_end": run["frame_end"]}
     dump.update(names=arm["names"], heads=arm["heads"], fps=run["fps"], fps_base=run["fps_base"])
+    compare_with_blender(motion, dump)
+
+
+@blender_test
+def test_operator_also_saves_fbx_that_blender_reads_back_as_our_fk(addon_report):
+    """ "Also save FBX at": Blender's FBX exporter writes the imported armature; its FBX
+    importer reads it back with the bones' heads where our FK puts the joints, every frame."""
+    run = addon_report["runs"]["fbx"]
+    assert "error" not in run, run["error"]
+    motion = engine.load_bvh(addon_report["work"] / "fbx.bvh")
+    fbx = run["fbx"]
+    assert (addon_report["work"] / "from_addon.fbx").read_bytes()[:18] == b"Kaydara FBX Binary"
+    F = motion.num_frames
+    dump = {"frames": len(fbx["heads"]), "frame_start": 1, "frame_end": len(fbx["heads"])}
+    dump.update(names=fbx["names"], heads=fbx["heads"], fps=fbx["fps"], fps_base=fbx["fps_base"])
+    assert dump["frames"] == F
     compare_with_blender(motion, dump)
 
 

@@ -21,6 +21,7 @@ if "bpy" in locals():  # reloading the add-on (F3 > Reload Scripts)
 
     importlib.reload(synth)  # noqa: F821
     importlib.reload(importer)  # noqa: F821
+    importlib.reload(exchange)  # noqa: F821
 
 import json
 import os
@@ -31,7 +32,7 @@ import bpy
 from bpy.props import FloatProperty, IntProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
-from . import importer, synth
+from . import exchange, importer, synth
 
 
 def build_info() -> dict:
@@ -124,10 +125,18 @@ class IMPORT_ANIM_OT_avatar_synth(bpy.types.Operator, ImportHelper):
         default="",
     )
     frame_start: IntProperty(name="Start frame", default=1, min=1)
+    fbx_path: StringProperty(
+        name="Also save FBX at",
+        description="Write the imported armature and its action as FBX with Blender's FBX exporter "
+        "(no leaf bones, every frame baked); empty: no FBX",
+        subtype="FILE_PATH",
+        default="",
+    )
 
     def draw(self, context):
         col = self.layout.column()
-        for name in ("frames", "seed", "start", "min_dwell", "onto", "extra_options", "frame_start", "bvh_path"):
+        names = ("frames", "seed", "start", "min_dwell", "onto", "extra_options", "frame_start", "bvh_path", "fbx_path")
+        for name in names:
             col.prop(self, name)
 
     def execute(self, context):
@@ -155,6 +164,10 @@ class IMPORT_ANIM_OT_avatar_synth(bpy.types.Operator, ImportHelper):
             )
             said = synth.run_synth(avatar, opts, timeout=prefs.timeout if prefs else 600.0)
             arm = importer.import_bvh_armature(context, out, frame_start=self.frame_start)
+            arm.name = f"{stem} seed {self.seed}"
+            fbx = bpy.path.abspath(self.fbx_path) if self.fbx_path else ""
+            if fbx:
+                exchange.export_fbx(context, fbx, objects=[arm])
         except (synth.SynthError, RuntimeError) as exc:
             self.report({"ERROR"}, f"avatar: {exc}")
             return {"CANCELLED"}
@@ -162,12 +175,12 @@ class IMPORT_ANIM_OT_avatar_synth(bpy.types.Operator, ImportHelper):
             traceback.print_exc()
             self.report({"ERROR"}, f"avatar: unexpected {type(exc).__name__}: {exc} (details on the console)")
             return {"CANCELLED"}
-        arm.name = f"{stem} seed {self.seed}"
         frames = importer.action_frame_count(arm)
         self.report(
             {"INFO"},
             f"avatar: {frames} frames at {importer.scene_fps(context.scene):.6g} fps from {os.path.basename(database)}"
-            + (f" ({said.rpartition(': ')[2]})" if said else ""),
+            + (f" ({said.rpartition(': ')[2]})" if said else "")
+            + (f"; wrote {os.path.basename(fbx)}" if fbx else ""),
         )
         return {"FINISHED"}
 

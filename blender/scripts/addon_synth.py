@@ -81,7 +81,32 @@ def _run_one(props: dict) -> dict:
                 "heads": heads,
             }
         )
+    if props.get("fbx_path"):
+        out["fbx"] = reimport_fbx(props["fbx_path"])
     return out
+
+
+def reimport_fbx(path: str) -> dict:
+    """The FBX the operator wrote, read back with Blender's FBX importer into an empty scene:
+    its armature's bone heads at each keyed frame."""
+    from avatar_addon.exchange import action_start, import_fbx_armature
+    from avatar_addon.importer import action_frame_count, scene_clear
+
+    scene_clear()
+    scene = bpy.context.scene
+    arm = import_fbx_armature(bpy.context, path)
+    start, frames = action_start(arm), action_frame_count(arm)
+    bones = list(arm.pose.bones)
+    heads = []
+    for frame in range(start, start + frames):
+        scene.frame_set(frame)
+        heads.append([list(arm.matrix_world @ pb.head) for pb in bones])
+    return {
+        "names": [pb.name for pb in bones],
+        "heads": heads,
+        "fps": scene.render.fps,
+        "fps_base": scene.render.fps_base,
+    }
 
 
 def main(config_path: str, out_path: str) -> int:
