@@ -146,17 +146,10 @@ AMC = "cmu_asf_amc/01_01.amc"  # CMU's ASF/AMC, inches, 120 fps
 
 
 def avatar(*args, env=None) -> subprocess.CompletedProcess:
-    import os
-    import sys
+    """`python -m avatar ARGS` in the checkout (test_cli_errors.avatar)."""
+    from test_cli_errors import avatar as run
 
-    return subprocess.run(
-        [sys.executable, "-m", "avatar", *map(str, args)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env=None if env is None else dict(os.environ, **env),
-    )
+    return run(*args, cwd=ROOT, env=env)
 
 
 def make_outputs(folder: Path) -> dict:

@@ -72,6 +72,16 @@ def action_start(arm) -> int:
     return int(round(action.frame_range[0])) if action else bpy.context.scene.frame_start
 
 
+def bone_heads(scene, arm, frames) -> list:
+    """[frame][bone] = world (x, y, z) of each pose bone's head at each of `frames`."""
+    bones = list(arm.pose.bones)
+    heads = []
+    for frame in frames:
+        scene.frame_set(frame)
+        heads.append([list(arm.matrix_world @ pb.head) for pb in bones])
+    return heads
+
+
 def set_range_to_action(scene, arm) -> None:
     action = arm.animation_data.action if arm.animation_data else None
     if action is not None:

@@ -31,11 +31,7 @@ def dump_one(spec: dict) -> dict:
         arm = exchange.import_gltf_armature(context, path, frame_time=spec["frame_time"])
     scene = context.scene
     start = exchange.action_start(arm)
-    bones = list(arm.pose.bones)
-    heads = []
-    for i in spec["frames"]:
-        scene.frame_set(start + i)
-        heads.append([list(arm.matrix_world @ pb.head) for pb in bones])
+    heads = exchange.bone_heads(scene, arm, [start + i for i in spec["frames"]])
     meshes = []
     for o in bpy.data.objects:
         if o.type == "MESH":
@@ -49,7 +45,7 @@ def dump_one(spec: dict) -> dict:
                 }
             )
     return {
-        "names": [pb.name for pb in bones],
+        "names": [pb.name for pb in arm.pose.bones],
         "start": start,
         "fps": scene_fps(scene),
         "armature": arm.name,
