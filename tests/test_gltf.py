@@ -37,28 +37,48 @@ def entry_for(outputs, key):
 
 @pytest.fixture(scope="module")
 def reports(outputs, tmp_path_factory):
-    """The validator on every output, and on a .gltf (embedded buffer) of a made-up motion."""
+    """The validator on every output, on a .gltf (embedded buffer) of a made-up motion, and on
+    a Bandai Namco file as it is (moving position channels on every joint; when the corpus is here)."""
     folder = tmp_path_factory.mktemp("gltf_json")
     embedded = folder / "synthetic.gltf"
     save_gltf(synthetic_motion(), embedded, metres_per_unit=0.01)
     paths = {k: v["gltf"] for k, v in outputs.items() if "gltf" in v}
     paths["synthetic .gltf"] = str(embedded)
+    if _bandai() is not None:
+        motion, report = _bandai()
+        save_gltf(motion, folder / "bandai.glb", report.scale, report.axes)
+        paths["position channels"] = str(folder / "bandai.glb")
     got = validate(paths.values())
-    return {k: got[p] for k, p in paths.items()}
+    return {k: dict(got[p], path=p) for k, p in paths.items()}
 
 
-@pytest.mark.parametrize("key", [*KEYS, "synthetic .gltf"])
+BANDAI = "bandai_namco/dataset-1_walk_happy_001.bvh"
+
+
+def _bandai():
+    """(the Bandai Namco walk as it is, its mapping report), or None without the shared corpus."""
+    from engine.retarget.maximal import convert
+
+    try:
+        motion = engine.load_bvh(corpus_file(BANDAI))
+    except pytest.skip.Exception:
+        return None
+    return motion, convert(motion)[1]
+
+
+@pytest.mark.parametrize("key", [*KEYS, "synthetic .gltf", "position channels"])
 def test_the_validator_finds_no_errors_and_no_warnings(outputs, reports, key, record_property):
-    if key != "synthetic .gltf":
+    if key in KEYS:
         entry_for(outputs, key)
+    if key not in reports:
+        corpus_file(BANDAI)  # skips with the reason
     errors, warnings, messages = issues(reports[key])
     record_property("validator", {"errors": errors, "warnings": warnings, "infos": reports[key]["issues"]["numInfos"]})
     assert (errors, warnings) == (0, 0), messages
 
 
 def test_the_validator_can_fail(tmp_path):
-    """The check above is not vacuous: a time accessor whose max lies, and a rotation that
-    is not a unit quaternion, are both errors to the validator."""
+    """The check above is not vacuous: a time accessor whose max lies is an error to the validator."""
     import pygltflib
 
     path = tmp_path / "good.gltf"
@@ -90,6 +110,21 @@ def test_its_own_nodes_pose_the_skeleton_as_our_forward_kinematics(outputs, key,
     hips = got.positions(0)[0]
     head = got.positions(0)[names.index(next(n for n in names if n.lower().endswith("head")))]
     assert head[1] - hips[1] > 0.3, "Y up"
+
+
+def test_moving_position_channels_are_keyed_translations(reports):
+    """A joint whose BVH moves it by position channels gets a translation channel: posed by
+    the file's own nodes, every joint is where our FK (with those translations) puts it."""
+    if "position channels" not in reports:
+        corpus_file(BANDAI)
+    motion, report = _bandai()
+    assert motion.translations is not None
+    got = decode(reports["position channels"]["path"])
+    assert len(got.translations) > 1  # the root and the joints that move
+    want = report.scale * motion.positions() @ np.array(report.axes).T
+    size = report.scale * motion.size
+    for f in np.linspace(0, motion.num_frames - 1, 10).round().astype(int):
+        assert np.abs(got.positions(f) - want[f]).max() <= 1e-5 * size
 
 
 def test_the_mesh_is_a_capsule_per_bone_skinned_rigidly(outputs):
