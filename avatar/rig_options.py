@@ -50,11 +50,12 @@ def put_on_rig(motion, rig_path: str | None, skeleton="human"):
         raise engine.ConversionError(f"--onto {rig_path}: {exc}") from None
 
 
-def save(motion, path, report) -> None:
-    """Write the motion; on a rig (report not None), with the rig's own channel layout."""
-    import engine
+def save(motion, path, report, name: str | None = None) -> None:
+    """Write the motion in the format the name of `path` asks for (engine.export.formats: BVH,
+    glTF, FBX); on a rig (report not None), in the rig's channel layout, units and axes."""
+    from engine.export.formats import save_motion
 
-    engine.save_bvh(motion, path, keep_channels=report is not None)
+    save_motion(motion, path, name=name, rig=None if report is None else report.rig)
 
 
 def rig_summary(report, rig_path: str) -> str:
