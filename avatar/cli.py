@@ -20,6 +20,7 @@ COMMANDS = [
     "inspect",
     "convert",
     "daemon",
+    "serve",
     "archive",
     "db",
     "synth",

@@ -399,3 +399,21 @@ class DaemonLock:
             fcntl.flock(self.fd, fcntl.LOCK_UN)
             os.close(self.fd)
             self.fd = -1
+
+
+# --------------------------------------------------------------------------- synthesized motions
+
+
+SYNTH_DIR = "synth"
+SYNTH_SUFFIXES = (".bvh",)
+
+
+def synth_dir(archive_root: str | os.PathLike) -> Path:
+    """ARCHIVE/.avatar/synth/: synthesized motions kept with the archive (`avatar synth
+    --publish`, the TUI's save), which `avatar serve` lists and plays. Not ingested (hidden)."""
+    return data_dir(archive_root) / SYNTH_DIR
+
+
+def is_synth_name(name: str) -> bool:
+    """A file name `avatar serve` lists in the synth folder: not hidden, not a temporary, .bvh."""
+    return not name.startswith(".") and name.endswith(SYNTH_SUFFIXES) and "/" not in name

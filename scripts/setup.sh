@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Set up a fresh Debian 12 machine for avatar: Debian libraries, a venv, the package.
 #   scripts/setup.sh run    what `make run` needs (EGL/Mesa for the renderer)
-#   scripts/setup.sh test   also what the tests need (ImageMagick, tmux, Blender; Xvfb, xterm, xwd, kitty)
+#   scripts/setup.sh test   also what the tests need (ImageMagick, tmux, Blender; Xvfb, xterm, xwd, kitty; Chromium)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mode=${1:-run}
@@ -29,7 +29,7 @@ step() {
 }
 
 debs=(libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri libgles2 libgbm1)
-[[ $mode == test ]] && debs+=(libosmesa6 imagemagick tmux blender xvfb xterm x11-apps kitty)
+[[ $mode == test ]] && debs+=(libosmesa6 imagemagick tmux blender xvfb xterm x11-apps kitty chromium)
 
 missing=()
 for d in "${debs[@]}"; do

@@ -22,14 +22,15 @@ def test_engine_import_pulls_in_no_ui_daemon_or_opengl():
     assert out.stdout.strip() == "", f"engine imported: {out.stdout}"
 
 
-def test_tui_and_daemon_never_import_each_other():
-    for pkg, other in (("tui", "daemon"), ("daemon", "tui")):
+def test_tui_daemon_and_web_never_import_each_other():
+    pairs = [(a, b) for a in ("tui", "daemon", "web") for b in ("tui", "daemon", "web", "avatar") if a != b]
+    for pkg, other in pairs:
         for path in (ROOT / pkg).rglob("*.py"):
             text = path.read_text()
             assert f"import {other}" not in text and f"from {other}" not in text, f"{path} imports {other}"
 
 
-PACKAGES = ("engine", "daemon", "tui", "avatar")
+PACKAGES = ("engine", "daemon", "tui", "web", "avatar")
 
 
 def _import_graph():
@@ -85,7 +86,7 @@ def test_no_module_only_re_exports_another():
 
 def test_nothing_below_the_command_line_imports_it():
     graph = _import_graph()
-    for pkg in ("engine", "daemon", "tui"):
+    for pkg in ("engine", "daemon", "tui", "web"):
         for m in graph.find_children(pkg) | {pkg}:
             for sub in {m} | graph.find_descendants(m):
                 bad = [o for o in graph.find_modules_directly_imported_by(sub) if o.split(".")[0] == "avatar"]
@@ -110,6 +111,7 @@ def test_lint_imports_keeps_every_layer_contract():
     "where, planted, broken",
     [
         ("daemon/html.py", "import tui.clock  # planted\n", "never import each other"),
+        ("web/files.py", "import daemon.html  # planted\n", "never import each other"),
         ("engine/graph/features.py", "import engine.control.paths  # planted\n", "pipeline"),
         ("engine/motion.py", "from avatar import cli  # planted\n", "command line sits"),
     ],
