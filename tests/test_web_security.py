@@ -237,3 +237,19 @@ def test_fifty_clients_and_one_sends_a_byte_a_second(site):
     assert len(results) == 49 and all(status == 200 and whole for _, status, whole in results), results
     assert slow_answer["status"] == b"408" and fast_done < slow_answer["at"]
     assert get(server, "/")[0] == 200  # and the server goes on
+
+
+def test_three_is_vendored_at_its_pin_with_its_licence_and_no_page_reaches_out(site):
+    """three.js from npm (scripts/vendor_three.sh), served by avatar itself: no CDN, so the
+    pages work on a machine with no internet."""
+    server, _ = site
+    three = ROOT / "web" / "static" / "vendor" / "three"
+    version = (three / "VERSION").read_text().strip()
+    core = (three / "build" / "three.core.js").read_text()
+    assert version == "0.187.0" and f"REVISION = '{version.split('.')[1]}'" in core
+    assert "MIT License" in (three / "LICENSE").read_text()
+    for page in ("/", "/player", "/static/archive.js", "/static/player.js", "/static/style.css"):
+        status, head, body = get(server, page)
+        assert status == 200 and b"http://" not in body and b"https://" not in body and b"//cdn" not in body, page
+    status, head, _ = get(server, "/player")
+    assert b"script-src 'self' 'sha256-" in head  # the import map alone is allowed inline

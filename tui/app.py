@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from engine.retarget.maximal import MappingReport
 
     from .session import DatabaseSession
+    from .web_server import WebServer
 
 # The screen registry: name -> "module:Class" (imported when first shown). A
 # registered module that fails to import makes its key say so instead of failing.
@@ -79,6 +80,7 @@ class AvatarApp(App):
         self._polling = False
         self.render_thread = RenderThread(prefer=renderer)
         self.daemon_process: subprocess.Popen | None = None
+        self.web: WebServer | None = None  # `avatar serve`, once asked for (o on the Archive screen)
         # created on mount (it needs the running app); nothing reads it before
         self.session: DatabaseSession = None  # type: ignore[assignment]
         self.last_conversion: tuple[str, MappingReport] | None = None  # (path written, report)
@@ -133,6 +135,8 @@ class AvatarApp(App):
     def on_unmount(self) -> None:
         self.render_thread.stop()
         archive_feed.stop_daemon(self.daemon_process)  # only one this app started
+        if self.web is not None:
+            self.web.stop()
 
     # ---- screens -----------------------------------------------------------------
     def view_args(self) -> dict:
@@ -219,6 +223,11 @@ class AvatarApp(App):
             "Write the generated motion as BVH (s, w)",
             lambda: self._on_screen("synthesis", "action_save"),
         )
+        yield SystemCommand(
+            "Serve the archive on the web",
+            "avatar serve: the live index and a 3D player in a browser (a, o)",
+            self.serve_web,
+        )
         yield SystemCommand("Help", "Keys of every screen (?)", self.action_help)
 
     def _on_screen(self, name: str, action: str) -> None:
@@ -253,6 +262,28 @@ class AvatarApp(App):
         self.entries = rows
         if self.is_screen_installed("archive"):
             self.get_screen("archive").show_rows(rows, self.feed.source)  # type: ignore[attr-defined]
+
+    # ---- the archive online (avatar serve, as a process) ------------------------------
+    @work(thread=True, exclusive=True, group="web")
+    def serve_web(self) -> None:
+        from .web_server import start_web_server
+
+        if self.web is None or not self.web.running():
+            try:
+                server = start_web_server(self.archive_root)
+            except (OSError, RuntimeError) as exc:
+                self.call_from_thread(self.notify, printable(str(exc)), title="Cannot serve", severity="error")
+                return
+            self.call_from_thread(setattr, self, "web", server)
+        self.call_from_thread(self._web_started)
+
+    def _web_started(self) -> None:
+        if self.web is None:
+            return
+        text = f"{self.web.url}\nfrom another machine: {self.web.ssh}" if self.web.ssh else self.web.url
+        self.notify(printable(text), title="The archive is online", timeout=20)
+        if self.is_screen_installed("archive"):
+            self.get_screen("archive").show_online(self.web.url)  # type: ignore[attr-defined]
 
     def on_clip_action(self, message: ClipAction) -> None:
         row = message.row

@@ -33,6 +33,12 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--onto", metavar="RIG.bvh", default=None, help="write the motion on this rig's skeleton (docs/onto.md)"
     )
+    p.add_argument(
+        "--publish",
+        metavar="ARCHIVE",
+        default=None,
+        help="also keep a copy in ARCHIVE/.avatar/synth/, where `avatar serve ARCHIVE` lists and plays it",
+    )
     steer = p.add_mutually_exclusive_group()  # the steering controller instead of a random walk
     steer.add_argument(
         "--steer",
@@ -80,6 +86,45 @@ def save_motion(motion, output: str | os.PathLike[str], rig_path: str | None) ->
     )
 
 
+def check_publish(args) -> None:
+    """--publish ARCHIVE: the archive exists and the output is a BVH (what the server plays)."""
+    if args.publish is None:
+        return
+    from avatar.commands.archive import require_archive
+    from avatar.errors import UsageError
+    from engine import archive
+
+    require_archive(args.publish)
+    if not archive.is_synth_name(os.path.basename(args.output)):
+        raise UsageError(
+            f"--publish keeps BVH files: -o {args.output} must be a .bvh whose name does not start with '.'"
+        )
+
+
+def publish(output: str, archive_root: str | None) -> None:
+    """A copy of `output` in ARCHIVE/.avatar/synth/ (written, read back, renamed), said in one line."""
+    if archive_root is None:
+        return
+    import shutil
+    from pathlib import Path
+
+    from avatar.outputs import written
+    from engine import archive
+    from engine.text import printable
+
+    folder = archive.synth_dir(archive_root)
+    folder.mkdir(parents=True, exist_ok=True)
+    target = folder / os.path.basename(output)
+
+    def same(tmp) -> None:
+        if Path(tmp).read_bytes() != Path(output).read_bytes():
+            raise ValueError("the copy differs from the file written")
+
+    with written(target, same) as tmp:
+        shutil.copyfile(output, tmp)
+    print(f"published {printable(str(target))}: avatar serve {printable(archive_root)} lists and plays it")
+
+
 def run(args) -> int:
     from avatar.errors import UsageError
     from avatar.outputs import check_outputs, written
@@ -88,6 +133,7 @@ def run(args) -> int:
     from engine.text import printable
 
     check_outputs([("-o", args.output)], [args.db, args.follow, args.onto])
+    check_publish(args)
     db = avdb.load_database(args.db)
     if not db.graph.alive.any():
         raise UsageError(f"{args.db}: the database's graph is empty, nothing to walk (see avatar db info {args.db})")
@@ -107,6 +153,7 @@ def run(args) -> int:
         say = save_motion(motion, tmp, args.onto)
     jumps = int((path[1:] != path[:-1] + 1).sum())
     print(f"wrote {printable(args.output)}: {len(path)} frames, {motion.num_joints} joints, {jumps} transitions{say}")
+    publish(args.output, args.publish)
     return 0
 
 
@@ -134,4 +181,5 @@ def _run_steering(args, db) -> int:
     for line in lines:
         print(printable(line))
     print(f"wrote {printable(args.output)}: {run.motion.num_frames} frames, {run.jumps} transitions{say}")
+    publish(args.output, args.publish)
     return 0

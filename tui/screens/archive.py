@@ -29,6 +29,7 @@ class ArchiveScreen(Screen):
         Binding("i", "add", "Add to DB", show=False),
         Binding("h", "hierarchy", "Hierarchy"),
         Binding("slash", "filter", "Filter"),
+        Binding("o", "online", "Online"),
     ]
 
     def __init__(self, root: Path, **kwargs) -> None:
@@ -36,6 +37,7 @@ class ArchiveScreen(Screen):
         self.root = root
         self.rows: list = []
         self.source = ""
+        self.online = ""  # the URL of `avatar serve`, once started (o)
 
     def compose(self) -> ComposeResult:
         yield Header()
@@ -82,6 +84,8 @@ class ArchiveScreen(Screen):
             text.append(f"\n{len(table.shown)} shown by the filter")
         if source:
             text.append(f"\nfrom the {source}")
+        if self.online:
+            text.append(f"\nonline at {printable(self.online)}", style="bold")
         self.query_one("#summary", Static).update(text)
 
     def on_clip_table_row_selected(self, event: ClipTable.RowSelected) -> None:
@@ -132,6 +136,14 @@ class ArchiveScreen(Screen):
             detail.update(Group(t, Text(printable(row.error), style="bold red")))
         else:
             detail.update(t)
+
+    def action_online(self) -> None:
+        self.app.serve_web()  # type: ignore[attr-defined]  # the AvatarApp
+
+    def show_online(self, url: str) -> None:
+        self.online = url
+        if self.is_mounted:
+            self._show_summary()
 
     def selected(self):
         return self.query_one(ClipTable).selected_row()

@@ -257,6 +257,8 @@ class SynthesisScreen(Screen):
 
                     motion, keep = onto(motion, engine.load_bvh(rig))[0], True
                     self.rig_path = rig
+                if Path(path).parent == synth_folder:
+                    synth_folder.mkdir(parents=True, exist_ok=True)
                 engine.save_bvh(motion, path, keep_channels=keep)
             except Exception as exc:
                 self.show_state(f"cannot save: {exc}")
@@ -278,7 +280,11 @@ class SynthesisScreen(Screen):
                     lambda rig: save(path, rig),
                 )
 
-        default = str(Path.cwd() / f"synth_seed{self.seed}.bvh")
+        from engine.archive import synth_dir
+
+        # by default with the archive, where `avatar serve` lists and plays it (docs/archive.md)
+        synth_folder = synth_dir(self.app.archive_root)
+        default = str(synth_folder / f"synth_seed{self.seed}.bvh")
         self.app.push_screen(
             AskDialog(
                 "Save the generated motion as BVH:",
