@@ -20,6 +20,7 @@ from __future__ import annotations
 import io
 import os
 import re
+import socket
 import sys
 import threading
 import time
@@ -116,6 +117,9 @@ class Handler(BaseHTTPRequestHandler):
 
     def setup(self) -> None:
         super().setup()
+        # headers and body go out in separate writes: without this, Nagle's algorithm and the
+        # client's delayed ACK hold every body back 40 ms
+        self.connection.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._pending = b""
 
     # ---- reading a request: the whole head within a deadline, bounded in size ---------------
