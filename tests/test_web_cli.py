@@ -128,3 +128,16 @@ def test_the_tui_starts_the_server_and_shows_its_url(indexed):
         assert proc.wait(timeout=10) is not None  # stopped with the TUI
 
     asyncio.run(run())
+
+
+def test_the_ssh_line_names_the_server_you_logged_in_to():
+    import getpass
+
+    from avatar.commands.serve import ssh_line
+
+    user = getpass.getuser()
+    env = {"SSH_CONNECTION": "203.0.113.7 51234 198.51.100.20 22"}  # documentation addresses
+    assert ssh_line(8000, "127.0.0.1", env) == f"ssh -N -L 8000:127.0.0.1:8000 {user}@198.51.100.20"
+    assert ssh_line(8001, "::1", {"SSH_CONNECTION": "2001:db8::7 5 2001:db8::20 22"}) == (
+        f"ssh -N -L 8001:[::1]:8001 {user}@[2001:db8::20]"
+    )

@@ -79,13 +79,15 @@ class ArchiveServer(ThreadingHTTPServer):
         self.verbose = verbose
         self.log = log or sys.stderr
         self._slots = threading.BoundedSemaphore(max_connections)
+        if ":" in host:  # an IPv6 address, e.g. ::1
+            self.address_family = socket.AF_INET6
         super().__init__((host, port), Handler)
 
     @property
     def url(self) -> str:
         host, port = str(self.server_address[0]), int(self.server_address[1])
-        shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
-        return f"http://{shown}:{port}/"
+        shown = {"0.0.0.0": "127.0.0.1", "": "127.0.0.1", "::": "::1"}.get(host, host)
+        return f"http://[{shown}]:{port}/" if ":" in shown else f"http://{shown}:{port}/"
 
     def process_request(self, request, client_address) -> None:
         if not self._slots.acquire(blocking=False):
@@ -211,13 +213,19 @@ class Handler(BaseHTTPRequestHandler):
         if self.command != "HEAD" and code >= 200 and code not in (204, 304):
             self.wfile.write(body)
 
+    def _not_modified(self, etag: str, cache: str) -> bool:
+        """Answer 304 when the client holds this version (If-None-Match); True if it did."""
+        if self.headers.get("If-None-Match") != etag:
+            return False
+        self.send_response(HTTPStatus.NOT_MODIFIED)
+        self.send_header("ETag", etag)
+        self.send_header("Cache-Control", cache)
+        self._common_headers()
+        self.end_headers()
+        return True
+
     def _send_bytes(self, body: bytes, gzipped: bytes | None, content_type: str, etag: str, cache: str, *, head_only):
-        if self.headers.get("If-None-Match") == etag:
-            self.send_response(HTTPStatus.NOT_MODIFIED)
-            self.send_header("ETag", etag)
-            self.send_header("Cache-Control", cache)
-            self._common_headers()
-            self.end_headers()
+        if self._not_modified(etag, cache):
             return
         use_gzip = gzipped is not None and "gzip" in self.headers.get("Accept-Encoding", "")
         data = gzipped if use_gzip and gzipped is not None else body
@@ -277,11 +285,7 @@ class Handler(BaseHTTPRequestHandler):
         with fh:
             st = os.fstat(fh.fileno())
             etag = f'"{st.st_size:x}-{st.st_mtime_ns:x}"'
-            if self.headers.get("If-None-Match") == etag:
-                self.send_response(HTTPStatus.NOT_MODIFIED)
-                self.send_header("ETag", etag)
-                self._common_headers()
-                self.end_headers()
+            if self._not_modified(etag, "no-cache"):
                 return
             suffix = os.path.splitext(found.relative)[1].decode("ascii", "replace").lower()
             content_type = DOWNLOAD_TYPES.get(suffix, "application/octet-stream")

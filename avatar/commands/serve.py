@@ -24,8 +24,9 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
-def ssh_line(port: int, env=None) -> str:
-    """The `ssh -L` command that brings this server to another machine's browser."""
+def ssh_line(port: int, listen: str = "127.0.0.1", env=None) -> str:
+    """The `ssh -L` command that brings this server (listening on `listen`) to another
+    machine's browser."""
     import getpass
     import os
     import socket
@@ -35,7 +36,8 @@ def ssh_line(port: int, env=None) -> str:
     host = parts[2] if len(parts) == 4 else socket.gethostname()
     if ":" in host:
         host = f"[{host}]"
-    return f"ssh -N -L {port}:127.0.0.1:{port} {getpass.getuser()}@{host}"
+    target = "[::1]" if listen in ("::1", "::") else "127.0.0.1"
+    return f"ssh -N -L {port}:{target}:{port} {getpass.getuser()}@{host}"
 
 
 def run(args) -> int:
@@ -60,7 +62,7 @@ def run(args) -> int:
             file=sys.stderr,
         )
     print(f"serving {printable(args.archive)} at {server.url}", flush=True)
-    print(f"  from another machine: {ssh_line(port)}  then open http://127.0.0.1:{port}/", flush=True)
+    print(f"  from another machine: {ssh_line(port, args.host)}  then open http://127.0.0.1:{port}/", flush=True)
     print("  read-only; Ctrl-C stops it", flush=True)
     try:
         server.serve_forever(poll_interval=0.25)

@@ -29,7 +29,7 @@ class ArchiveScreen(Screen):
         Binding("i", "add", "Add to DB", show=False),
         Binding("h", "hierarchy", "Hierarchy"),
         Binding("slash", "filter", "Filter"),
-        Binding("o", "online", "Online"),
+        Binding("o", "online", "Online", show=False),
     ]
 
     def __init__(self, root: Path, **kwargs) -> None:

@@ -27,8 +27,7 @@ dialogs and this help.
 | `q` | quit |
 
 ## Archive
-`↑ ↓` move, `enter` preview in the player, `v` convert to the maximal skeleton (write a BVH), `b` use as the base of a new database, `i` add to the current database, `h` its skeleton (the joint tree, what maps to what; the Skeleton screen).
-`o` online: starts `avatar serve` for this archive and shows its URL (the live index and a 3D player in a browser; over SSH, the `ssh -L` line it shows).
+`↑ ↓` move, `enter` preview in the player, `v` convert to the maximal skeleton (write a BVH), `b` use as the base of a new database, `i` add to the current database, `h` its skeleton (the joint tree, what maps to what; the Skeleton screen), `o` online (`avatar serve`).
 
 ## Databases
 `n` new from the selected clips and settings, `e` edit settings (form; Enter rebuilds), `o` load `.avdb`, `w` save, `i` add the archive's selected clip, `b` rebuild, `esc` cancel a build.
