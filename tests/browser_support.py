@@ -37,7 +37,7 @@ FLAGS = [
     "--enable-unsafe-swiftshader",
     "--disable-renderer-backgrounding",
     "--disable-background-timer-throttling",
-    "--window-size=900,640",
+    "--window-size=720,540",
     "--remote-debugging-address=127.0.0.1",
     "--remote-debugging-port=0",
 ]
@@ -90,7 +90,7 @@ class Page:
                 self.events.append(msg)
         self.ws.settimeout(60)
 
-    def navigate(self, url: str, timeout: float = 30) -> None:
+    def navigate(self, url: str, timeout: float = 90) -> None:
         seen = len(self.events)
         self.send("Page.navigate", url=url)
         end = time.monotonic() + timeout

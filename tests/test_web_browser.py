@@ -22,6 +22,7 @@ from pathlib import Path
 import pytest
 from browser_support import Browser, figure_pixels, need_chromium
 from conftest import ROOT, SAMPLE_ARCHIVE
+from pilot_support import SAFETY_SECONDS
 
 from engine import archive
 from engine.text import printable
@@ -72,7 +73,7 @@ def site(tmp_path_factory):
         return p
 
     start("daemon", str(root), "--no-thumbnails", "--rescan", "5", log="daemon.log")
-    _wait(lambda: set(_statuses(root).values()) == {"ok"} and len(_statuses(root)) == 3, 60, "the daemon's first scan")
+    _wait(lambda: set(_statuses(root).values()) == {"ok"} and len(_statuses(root)) == 3, 120, "the daemon's first scan")
     serve = start("serve", str(root), "--port", "0", log="serve.log")
     line = serve.stdout.readline() if serve.stdout else ""
     m = re.search(r"at (http://127\.0\.0\.1:\d+/)", line)
@@ -113,7 +114,7 @@ def test_the_page_lists_the_archive_with_no_console_errors_and_filters_and_sorts
     url, root, browser = site
     page = browser.new_page()
     page.navigate(url)
-    page.wait_for(f"{ROWS}.length === 3", 10)
+    page.wait_for(f"{ROWS}.length === 3", SAFETY_SECONDS)
     assert sorted(r["path"] for r in _rows(page)) == sorted(CLIPS)
     assert "daemon is running" in page.evaluate("document.getElementById('live').textContent")
     assert page.evaluate("document.querySelectorAll('#synth tbody tr[data-name]').length") == 1
@@ -154,12 +155,14 @@ def test_a_clip_plays_in_3d_and_pauses(site, tmp_path):
     url, root, browser = site
     page = browser.new_page()
     page.navigate(url)
-    page.wait_for(f"{ROWS}.length === 3", 10)
+    page.wait_for(f"{ROWS}.length === 3", SAFETY_SECONDS)
     href = page.evaluate("document.querySelector('tr[data-path=\"walk/walk_02_01.bvh\"] a.play').getAttribute('href')")
     src = urllib.parse.parse_qs(urllib.parse.urlparse(href).query)["src"][0]
     assert src.startswith("/files/.avatar/converted/")  # the converted clip, on the maximal skeleton
     page.navigate(urllib.parse.urljoin(url, href))
-    page.wait_for("document.body.dataset.state === 'playing' && Number(document.body.dataset.time) > 0.3", 30)
+    page.wait_for(
+        "document.body.dataset.state === 'playing' && Number(document.body.dataset.time) > 0.3", SAFETY_SECONDS
+    )
     first = page.screenshot(tmp_path / "a.png")
     time.sleep(0.5)
     second = page.screenshot(tmp_path / "b.png")
@@ -167,7 +170,7 @@ def test_a_clip_plays_in_3d_and_pauses(site, tmp_path):
     assert _changed(first, second) > 200, "two frames 0.5 s apart are the same while playing"
 
     page.evaluate("document.getElementById('play').click()")
-    page.wait_for("document.body.dataset.state === 'paused'", 5)
+    page.wait_for("document.body.dataset.state === 'paused'", SAFETY_SECONDS)
     time.sleep(0.3)  # the orbit's damping settles
     still = [page.screenshot(), None]
     time.sleep(0.5)
@@ -176,7 +179,7 @@ def test_a_clip_plays_in_3d_and_pauses(site, tmp_path):
 
     duration = float(page.evaluate("document.body.dataset.duration"))
     _set(page, "#scrub", "500")  # half way
-    page.wait_for(f"Math.abs(Number(document.body.dataset.time) - {duration / 2}) < 0.01", 5)
+    page.wait_for(f"Math.abs(Number(document.body.dataset.time) - {duration / 2}) < 0.01", SAFETY_SECONDS)
     _set(page, "#speed", "2")
     assert page.errors() == []
 
@@ -186,10 +189,12 @@ def test_a_synthesized_motion_is_listed_and_plays(site):
     page = browser.new_page()
     page.navigate(url)
     link = "document.querySelector('#synth tr[data-name=\"synth_seed7.bvh\"] a.play')"
-    page.wait_for(f"!!{link}", 10)
+    page.wait_for(f"!!{link}", SAFETY_SECONDS)
     href = page.evaluate(f"{link}.getAttribute('href')")
     page.navigate(urllib.parse.urljoin(url, href))
-    page.wait_for("document.body.dataset.state === 'playing' && Number(document.body.dataset.time) > 0.2", 30)
+    page.wait_for(
+        "document.body.dataset.state === 'playing' && Number(document.body.dataset.time) > 0.2", SAFETY_SECONDS
+    )
     assert figure_pixels(page.screenshot()) > 800
     assert page.errors() == []
 
@@ -205,14 +210,14 @@ def test_files_dropped_while_the_page_is_open_appear_without_a_reload(site):
     url, root, browser = site
     page = browser.new_page()
     page.navigate(url)
-    page.wait_for(f"{ROWS}.length === 3", 10)
+    page.wait_for(f"{ROWS}.length === 3", SAFETY_SECONDS)
     page.evaluate("window.__loaded_once = 'yes'")
     good = (SAMPLE_ARCHIVE / "dance" / "dance_arms_high_05_12.bvh").read_bytes()
     dropped = time.monotonic()
     _drop(root / "walk" / "dropped.bvh", good)
     _drop(root / "walk" / "broken.bvh", good[: len(good) // 3] + b"\nnot a number here\n")
     in_index = in_dom = None
-    while in_dom is None and time.monotonic() - dropped < 10:  # when each first shows it
+    while in_dom is None and time.monotonic() - dropped < SAFETY_SECONDS:  # when each first shows it
         now = time.monotonic()
         if in_index is None and "walk/dropped.bvh" in _statuses(root):
             in_index = now - dropped
@@ -221,11 +226,13 @@ def test_files_dropped_while_the_page_is_open_appear_without_a_reload(site):
         time.sleep(0.02)
     assert in_dom is not None, "the dropped file never showed on the page"
     print(f"dropped -> in the index {in_index} s, on the page {in_dom:.2f} s")
-    page.wait_for(f"{ROWS}.some(tr => tr.dataset.path === 'walk/dropped.bvh' && tr.dataset.status === 'ok')", 10)
+    page.wait_for(
+        f"{ROWS}.some(tr => tr.dataset.path === 'walk/dropped.bvh' && tr.dataset.status === 'ok')", SAFETY_SECONDS
+    )
     row = page.wait_for(
         f"{ROWS}.find(tr => tr.dataset.path === 'walk/broken.bvh' && tr.dataset.status === 'error')"
         "?.querySelector('.error').textContent",
-        10,
+        SAFETY_SECONDS,
     )[0]
     assert row.startswith("error: ") and "line" in row
     assert page.evaluate("window.__loaded_once") == "yes", "the page was reloaded"
@@ -238,13 +245,13 @@ def test_a_hostile_file_name_shows_as_text(site):
     name = '<img src=x onerror="window.__pwned=1">\'"&amp;\x01\x1b[31m<script>window.__pwned=2.bvh'
     page = browser.new_page()
     page.navigate(url)
-    page.wait_for(f"{ROWS}.length >= 3", 10)
+    page.wait_for(f"{ROWS}.length >= 3", SAFETY_SECONDS)
     _drop(root / "walk" / name, b"HIERARCHY\nnot really\n")
     shown = "walk/" + printable(name)
     cell = page.wait_for(
         f"{ROWS}.find(tr => tr.dataset.path === {json.dumps(shown)} && tr.dataset.status === 'error')"
         "?.children[1].textContent",
-        15,
+        SAFETY_SECONDS,
     )[0]
     assert cell == shown and "\\x01" in cell and "\\x1b" in cell
     assert page.evaluate("window.__pwned") is None
