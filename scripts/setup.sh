@@ -2,7 +2,7 @@
 # Set up a fresh Debian 12 machine for avatar: Debian libraries, a venv, the package.
 #   scripts/setup.sh run    what `make run` needs (EGL/Mesa for the renderer)
 #   scripts/setup.sh test   also what the tests need (ImageMagick, tmux, Blender; Xvfb, xterm, xwd, kitty;
-#                           python3-numpy for Blender's glTF importer; Node and the glTF-Validator)
+#                           Chromium; python3-numpy for Blender's glTF importer; Node and the glTF-Validator)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mode=${1:-run}
@@ -30,7 +30,7 @@ step() {
 }
 
 debs=(libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri libgles2 libgbm1)
-[[ $mode == test ]] && debs+=(libosmesa6 imagemagick tmux blender xvfb xterm x11-apps kitty)
+[[ $mode == test ]] && debs+=(libosmesa6 imagemagick tmux blender xvfb xterm x11-apps kitty chromium)
 [[ $mode == test ]] && debs+=(python3-numpy) # Blender's glTF importer needs it
 # Node for the glTF-Validator: Debian's, unless a node with npm is there already
 [[ $mode == test ]] && ! command -v npm >/dev/null && debs+=(nodejs npm)

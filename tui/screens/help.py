@@ -27,7 +27,7 @@ dialogs and this help.
 | `q` | quit |
 
 ## Archive
-`↑ ↓` move, `enter` preview in the player, `v` convert to the maximal skeleton (write a BVH), `b` use as the base of a new database, `i` add to the current database, `h` its skeleton (the joint tree, what maps to what; the Skeleton screen).
+`↑ ↓` move, `enter` preview in the player, `v` convert to the maximal skeleton (write a BVH), `b` use as the base of a new database, `i` add to the current database, `h` its skeleton (the joint tree, what maps to what; the Skeleton screen), `o` online (`avatar serve`).
 
 ## Databases
 `n` new from the selected clips and settings, `e` edit settings (form; Enter rebuilds), `o` load `.avdb`, `w` save, `i` add the archive's selected clip, `b` rebuild, `esc` cancel a build.

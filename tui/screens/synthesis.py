@@ -253,6 +253,8 @@ class SynthesisScreen(Screen):
 
             if rig:
                 self.rig_path = rig
+            if Path(path).parent == synth_folder:
+                synth_folder.mkdir(parents=True, exist_ok=True)
             where = f" on the rig {rig}" if rig else ""
             if kind_of(path) != "fbx":
                 self._write(item.motion, path, rig, where)
@@ -273,7 +275,11 @@ class SynthesisScreen(Screen):
                     lambda rig: save(path, rig),
                 )
 
-        default = str(Path.cwd() / f"synth_seed{self.seed}.bvh")
+        from engine.archive import synth_dir
+
+        # by default with the archive, where `avatar serve` lists and plays it (docs/archive.md)
+        synth_folder = synth_dir(self.app.archive_root)
+        default = str(synth_folder / f"synth_seed{self.seed}.bvh")
         self.app.push_screen(
             AskDialog(
                 "Save the generated motion as .bvh, .glb or .gltf (glTF 2.0), or .fbx (through Blender):",
