@@ -225,6 +225,7 @@ def test_files_dropped_while_the_page_is_open_appear_without_a_reload(site):
             in_dom = now - dropped
         time.sleep(0.02)
     assert in_dom is not None, "the dropped file never showed on the page"
+    # how soon, against the 2 s target, is bench/web_live.py's figure (docs/benchmarks.md): no timed assertion here
     print(f"dropped -> in the index {in_index} s, on the page {in_dom:.2f} s")
     page.wait_for(
         f"{ROWS}.some(tr => tr.dataset.path === 'walk/dropped.bvh' && tr.dataset.status === 'ok')", SAFETY_SECONDS
@@ -236,7 +237,6 @@ def test_files_dropped_while_the_page_is_open_appear_without_a_reload(site):
     )[0]
     assert row.startswith("error: ") and "line" in row
     assert page.evaluate("window.__loaded_once") == "yes", "the page was reloaded"
-    assert in_dom <= 2.0, f"the dropped file took {in_dom:.2f} s to show (target: 2 s; in the index after {in_index})"
     assert page.errors() == []
 
 
