@@ -17,7 +17,7 @@ import sqlite3
 import time
 from dataclasses import dataclass, replace
 
-from engine import archive
+from engine import archive, labels
 from engine.archive import Entry
 
 from . import stability, worker
@@ -251,6 +251,8 @@ def ingest_file(
     root = os.path.abspath(os.fsencode(archive_root))
     rel = archive.relative_path_bytes(archive_root, path)
     shown = archive.display_path(rel)
+    if rel.endswith(labels.SUFFIX.encode()):
+        return ingest_sidecar(rel, archive_root, conn=conn)
     if not is_candidate(rel):
         if rel.lower().endswith(b".asf") and is_candidate(rel[:-4] + b".bvh"):  # a skeleton: its motions again
             amcs = _amcs_of(os.path.abspath(os.fsencode(archive_root)), rel)
@@ -386,11 +388,62 @@ def ingest_move(src: str | bytes, dest: str | bytes, archive_root: str | os.Path
             conn.close()
 
 
+def _clip_of_sidecar(root: bytes, rel: bytes) -> bytes:
+    """The clip a sidecar labels: NAME.bvh (or NAME.amc) beside NAME.labels.csv (NAME.bvh when neither is there)."""
+    base = rel[: -len(labels.SUFFIX)]
+    for ext in (b".bvh", b".amc", b".BVH", b".AMC"):
+        if os.path.isfile(_abs(root, base + ext)):
+            return base + ext
+    return base + b".bvh"
+
+
+def ingest_sidecar(
+    rel: bytes, archive_root: str | os.PathLike, *, conn: sqlite3.Connection | None = None
+) -> IngestResult:
+    """Index a clip's labels file (engine.labels) and refresh its clip's entry, so readers of
+    the index see the clip change; a removed sidecar leaves the index the same way."""
+    t0 = time.perf_counter()
+    root = os.path.abspath(os.fsencode(archive_root))
+    shown = archive.display_path(rel)
+    own = conn is None
+    if conn is None:
+        conn = archive.open_index(archive_root)
+    try:
+        full = _abs(root, rel)
+        clip = _clip_of_sidecar(root, rel)
+        sig = stability.signature_of(full)
+        with archive.write_transaction(conn):
+            known = archive.list_sidecars(conn).get(rel)
+            if sig is None:
+                if not archive.remove_sidecar(conn, rel):
+                    return IngestResult(shown, "gone", None, time.perf_counter() - t0)
+                action = "removed"
+            elif known is not None and (known.size, known.mtime_ns) == (sig.size, sig.mtime_ns):
+                return IngestResult(shown, "unchanged", None, time.perf_counter() - t0)
+            else:
+                try:
+                    ranges = tuple((r.start, r.end, r.label) for r in labels.read_sidecar(os.fsdecode(full)))
+                    error = None
+                except (labels.LabelError, OSError, ValueError) as exc:
+                    ranges, error = (), str(exc)
+                archive.put_sidecar(conn, archive.Sidecar(rel, clip, sig.size, sig.mtime_ns, ranges, error))
+                action = "ok" if error is None else "error"
+            entry = archive.get_entry(conn, clip)
+            if entry is not None:
+                archive.put_entry(conn, entry)  # the clip's labels changed: its entry is new to readers
+        return IngestResult(shown, action, entry, time.perf_counter() - t0)
+    finally:
+        if own:
+            conn.close()
+
+
 def paths_needing_ingest(archive_root: str | os.PathLike, conn: sqlite3.Connection) -> list[bytes]:
     """The reconciliation scan: originals that are new, changed, pending or whose generated
-    files are missing, and entries whose originals are gone. Relative paths, sorted."""
+    files are missing, and entries whose originals are gone; sidecars new, changed or gone.
+    Relative paths, sorted."""
     root = os.path.abspath(os.fsencode(archive_root))
     known = {e.path_bytes: e for e in archive.list_entries(conn)}
+    sidecars = archive.list_sidecars(conn)
     todo: list[bytes] = []
     seen: set[bytes] = set()
     for dirpath, dirnames, filenames in os.walk(root):
@@ -398,12 +451,19 @@ def paths_needing_ingest(archive_root: str | os.PathLike, conn: sqlite3.Connecti
         for name in sorted(filenames):
             full = os.path.join(dirpath, name)
             rel = os.path.relpath(full, root).replace(os.sep.encode(), b"/")
+            if rel.endswith(labels.SUFFIX.encode()):
+                seen.add(rel)
+                sc, sig = sidecars.get(rel), stability.signature_of(full)
+                if sc is None or sig is None or (sc.size, sc.mtime_ns) != (sig.size, sig.mtime_ns):
+                    todo.append(rel)
+                continue
             if not is_candidate(rel):
                 continue
             seen.add(rel)
             if not is_up_to_date(root, known.get(rel), stability.signature_of(full)):
                 todo.append(rel)
     todo.extend(rel for rel in known if rel not in seen)
+    todo.extend(rel for rel in sidecars if rel not in seen)
     return sorted(todo)
 
 

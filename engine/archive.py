@@ -60,6 +60,14 @@ CREATE TABLE IF NOT EXISTS entries (
     created_at     REAL NOT NULL,
     updated_at     REAL NOT NULL
 );
+CREATE TABLE IF NOT EXISTS sidecars (
+    path_bytes     BLOB PRIMARY KEY,
+    clip_bytes     BLOB NOT NULL,
+    size           INTEGER,
+    mtime_ns       INTEGER,
+    labels         TEXT NOT NULL DEFAULT '[]',
+    error          TEXT
+);
 CREATE INDEX IF NOT EXISTS entries_sha256 ON entries (sha256);
 CREATE INDEX IF NOT EXISTS entries_category ON entries (category, path);
 CREATE TRIGGER IF NOT EXISTS entries_gen_insert AFTER INSERT ON entries
@@ -260,6 +268,43 @@ def entries_with_sha256(conn: sqlite3.Connection, sha256: str) -> list[Entry]:
 def generation(conn: sqlite3.Connection) -> int:
     """A counter that grows with every change to any entry (cheap to poll)."""
     return int(conn.execute("SELECT value FROM meta WHERE key = 'generation'").fetchone()[0])
+
+
+@dataclass(frozen=True)
+class Sidecar:
+    """A clip's labels file (engine.labels), as the daemon last read it: `labels` the ranges
+    [(start, end, label)], or `error` the reason it could not be read."""
+
+    path_bytes: bytes
+    clip_bytes: bytes
+    size: int | None
+    mtime_ns: int | None
+    labels: tuple[tuple[int, int, str], ...]
+    error: str | None
+
+
+def list_sidecars(conn: sqlite3.Connection) -> dict[bytes, Sidecar]:
+    """Every indexed sidecar, by its own relative path (none in an index from before labels)."""
+    try:
+        rows = conn.execute("SELECT path_bytes, clip_bytes, size, mtime_ns, labels, error FROM sidecars").fetchall()
+    except sqlite3.OperationalError:  # an index written before sidecars, opened read-only
+        return {}
+    return {
+        bytes(r[0]): Sidecar(bytes(r[0]), bytes(r[1]), r[2], r[3], tuple(tuple(x) for x in json.loads(r[4])), r[5])
+        for r in rows
+    }
+
+
+def put_sidecar(conn: sqlite3.Connection, sc: Sidecar) -> None:
+    conn.execute(
+        "INSERT OR REPLACE INTO sidecars (path_bytes, clip_bytes, size, mtime_ns, labels, error) "
+        "VALUES (?, ?, ?, ?, ?, ?)",
+        (sc.path_bytes, sc.clip_bytes, sc.size, sc.mtime_ns, json.dumps([list(x) for x in sc.labels]), sc.error),
+    )
+
+
+def remove_sidecar(conn: sqlite3.Connection, path_bytes: bytes) -> bool:
+    return conn.execute("DELETE FROM sidecars WHERE path_bytes = ?", (path_bytes,)).rowcount > 0
 
 
 def status_counts(conn: sqlite3.Connection) -> dict[str, int]:

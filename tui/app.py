@@ -198,7 +198,7 @@ class AvatarApp(App):
         )
         yield SystemCommand(
             "Build the default database",
-            "walk + run clips at 30 fps into .avatar/default.avdb",
+            "every category's clips at 30 fps into .avatar/default.avdb",
             lambda: self.session.open_default(rebuild=True),
         )
         yield SystemCommand(

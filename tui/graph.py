@@ -67,28 +67,40 @@ def settings_texts(db) -> dict[str, str]:
     }
 
 
-def build(clips: list[tuple[str, Any]], values: dict, progress: Progress, cancelled: Callable[[], bool]):
-    """One database from all the clips (as `avatar db create` builds it): progress as it
-    goes, cancellable at each report."""
+def build(
+    clips: list[tuple[str, Any]],
+    values: dict,
+    progress: Progress,
+    cancelled: Callable[[], bool],
+    labels: dict | None = None,
+):
+    """One database from all the clips (as `avatar db create` builds it, bridges included):
+    progress as it goes, cancellable at each report. labels: engine.labels ranges per clip name."""
     database, _ = _modules()
     settings = engine_settings(values)
 
     def step(fraction: float, text: str = "") -> None:
         if cancelled():
             raise InterruptedError("cancelled")
-        progress(fraction, text)
+        progress(0.97 * fraction, text)
 
     progress(0.0, f"{len(clips)} clips")
-    db = database.create_database(clips, settings, progress=step)
+    db = database.create_database(clips, settings, progress=step, labels=labels)
+    progress(0.98, "bridges")
+    from engine.synthesis import bridges
+
+    db = bridges.connect(db)
     progress(1.0, "graph")
     _ = db.graph, coverage(db)  # the pruned graph and its coverage, computed here rather than on the event loop
     return db
 
 
-def add_clip(db, name: str, motion, progress: Progress, cancelled: Callable[[], bool]):
+def add_clip(db, name: str, motion, progress: Progress, cancelled: Callable[[], bool], labels: dict | None = None):
     database, _ = _modules()
+    from engine.synthesis import bridges
+
     progress(0.0, f"adding {name}")
-    new = database.add_clips(db, [(name, motion)])
+    new = bridges.connect(database.add_clips(db, [(name, motion)], labels=labels))
     _ = new.graph, coverage(new)
     return new
 
@@ -121,9 +133,31 @@ def stats(db) -> list[tuple[str, str]]:
         rows.append((f"transitions after {stage.replace('_', ' ')}", str(n)))
     alive = int(np.count_nonzero(g.alive))
     rows.append(("strongly connected component", f"{alive} frames ({alive / max(F, 1):.0%})"))
+    rows.append(("bridges", str(len(db.bridge_src))))
+    from engine.graph.database import label_summary
+
+    for name, t in label_summary(db).items():
+        share = t["frames_in_graph"] / max(t["frames"], 1)
+        rows.append((f"label {name}", f"{t['frames_in_graph']}/{t['frames']} in the graph ({share:.0%})"))
     for w in db.warnings:
         rows.append(("warning", str(w)))
     return rows
+
+
+def clip_labels(rows) -> dict:
+    """engine.labels ranges per clip name of archive rows: the row's category on every frame,
+    and its sidecar's ranges (NAME.labels.csv beside the original)."""
+    from engine import labels
+
+    out = {}
+    for row in rows:
+        ranges = ()
+        if row.category and labels.category(f"{row.category}/x"):
+            ranges = (labels.LabelRange(0, 2**62, labels.normalize(row.category)),)
+        if row.file:
+            ranges += labels.clip_ranges(row.file)
+        out[row.name] = ranges
+    return out
 
 
 def clip_names(db) -> list[str]:

@@ -15,7 +15,6 @@ from .messages import DatabaseReady, Progress
 from .settings_model import defaults, parse_settings
 
 DEFAULT_NAME = "default.avdb"
-DEFAULT_CATEGORIES = ("walk", "run")
 
 
 class Cancelled(Exception):
@@ -129,15 +128,11 @@ class DatabaseSession:
         return clips
 
     def default_rows(self) -> list:
-        """The walk and run clips (about 40 s at 30 fps on the sample archive: built in ~2 s)."""
-        return [
-            r
-            for r in self.app.entries
-            if r.category in DEFAULT_CATEGORIES and r.status not in ("error", "failed", "duplicate")
-        ]
+        """The clips of every category (the sample archive: about 3 minutes at 30 fps, built in seconds)."""
+        return [r for r in self.app.entries if r.status not in ("error", "failed", "duplicate")]
 
     def open_default(self, rebuild: bool = False) -> None:
-        """Load ARCHIVE/.avatar/default.avdb, or build it from walk + run clips at 30 fps."""
+        """Load ARCHIVE/.avatar/default.avdb, or build it from every category at 30 fps."""
         path = self.default_path
         if path.is_file() and not rebuild:
             self.load(path, job="default")
@@ -148,7 +143,7 @@ class DatabaseSession:
             return
         rows = self.default_rows()
         if not rows:
-            self._tell(Progress("default", 0.0, "no walk or run clips in this archive", done=True, error="no clips"))
+            self._tell(Progress("default", 0.0, "no clips in this archive", done=True, error="no clips"))
             return
         self.build(rows, defaults(), save_to=path, job="default")
 
@@ -172,7 +167,8 @@ class DatabaseSession:
 
         def fn(report, cancelled):
             clips = self._load_clips(rows, report, 0.0, 0.2)
-            db = graph.build(clips, values, lambda f, t="": report(0.2 + 0.75 * f, t), cancelled)  # type: ignore[misc]
+            labels = graph.clip_labels(rows)
+            db = graph.build(clips, values, lambda f, t="": report(0.2 + 0.75 * f, t), cancelled, labels)  # type: ignore[misc]
             if save_to is not None:
                 report(0.96, "saving")
                 save_to.parent.mkdir(parents=True, exist_ok=True)
@@ -214,7 +210,8 @@ class DatabaseSession:
         def fn(report, cancelled):
             clips = self._load_clips([row], report, 0.0, 0.2)
             name, motion = clips[0]
-            new = graph.add_clip(db, name, motion, lambda f, t="": report(0.2 + 0.8 * f, t), cancelled)
+            step = lambda f, t="": report(0.2 + 0.8 * f, t)  # noqa: E731
+            new = graph.add_clip(db, name, motion, step, cancelled, graph.clip_labels([row]))
             return new, None, self.clips + [row]
 
         return self._run("add", fn)

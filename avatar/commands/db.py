@@ -124,6 +124,14 @@ def _clips(files):
     return [(str(f), engine.load_bvh(f)) for f in files]
 
 
+def _labels(files) -> dict:
+    """The sidecar label ranges (NAME.labels.csv beside NAME.bvh) of each file that has one."""
+    from engine import labels
+
+    out = {str(f): labels.clip_ranges(f) for f in files}
+    return {k: v for k, v in out.items() if v}
+
+
 def _weights(items) -> dict[str, float]:
     """--weight JOINT=W, by the names of the skeleton a database holds (the maximal one)."""
     from avatar.errors import UsageError
@@ -146,6 +154,7 @@ def run_create(args) -> int:
     from avatar.outputs import check_outputs, written
     from avatar.progress import progress_bar
     from engine.graph import avdb, database
+    from engine.synthesis import bridges
 
     weights = _weights(args.weight)
     check_outputs([("the database", args.db)], args.base)
@@ -171,7 +180,10 @@ def run_create(args) -> int:
     method = "exact" if scheduler and args.candidates == "auto" else args.candidates
     clips = _clips(args.base)
     with progress_bar(f"building {os.path.basename(args.db)}", quiet=args.quiet) as bar:
-        db = database.create_database(clips, s, progress=bar, method=method, scheduler=scheduler, seed=args.seed)
+        db = database.create_database(
+            clips, s, progress=bar, method=method, scheduler=scheduler, seed=args.seed, labels=_labels(args.base)
+        )
+        db = bridges.connect(db)
     with written(args.db, check_database) as tmp:
         avdb.save_database(db, tmp)
     _print_summary(args.db, db, clips, f"created with {len(clips)} {'file' if len(clips) == 1 else 'files'}")
@@ -183,6 +195,7 @@ def run_add(args) -> int:
     from avatar.outputs import same_file, written
     from avatar.progress import progress_bar
     from engine.graph import avdb, database
+    from engine.synthesis import bridges
 
     for f in args.files:
         if same_file(f, args.db):
@@ -192,7 +205,8 @@ def run_add(args) -> int:
     clips = _clips(args.files)
     notes: list[str] = []
     with progress_bar(f"adding to {os.path.basename(args.db)}", quiet=args.quiet) as bar:
-        db = database.add_clips(db, clips, progress=bar, notes=notes)
+        db = database.add_clips(db, clips, progress=bar, notes=notes, labels=_labels(args.files))
+        db = bridges.connect(db)
     with written(args.db, check_database) as tmp:
         avdb.save_database(db, tmp)
     _print_summary(args.db, db, clips, f"added {len(clips)} {'file' if len(clips) == 1 else 'files'}", notes, before)
@@ -231,10 +245,32 @@ def summary_lines(d: dict, clips=(), what: str = "", notes=(), before: dict | No
                 f"  left out: {cut} of {motion.num_frames} frames of {printable(str(name))} "
                 "(outlier frames, such as a synthetic T-pose)"
             )
+    lines.extend(label_lines(d))
     for w in d["coverage_warnings"]:
         lines.append(f"  warning: {printable(w)}")
     for w in d["warnings"]:
         lines.append(f"  note: {printable(w)}")
+    return lines
+
+
+def label_lines(d: dict) -> list[str]:
+    """The labels and bridges of a describe_database dict, in plain words."""
+    from engine.text import printable
+
+    lines = ["  labels: frames in the graph"] if d["labels"] else []
+    for name, t in d["labels"].items():
+        share = t["frames_in_graph"] / max(t["frames"], 1)
+        lines.append(
+            f"    {printable(name)}: {t['frames_in_graph']} of {t['frames']} ({share:.0%}; {t['clips']} clips)"
+        )
+    b = d.get("bridge_quality") or {}
+    text = f"  bridges: {d['bridges']} (between strongly connected components, blended over longer windows)"
+    if b.get("bridges"):
+        text += (
+            f"; their cuts' velocity jump p99 {b['cut_jump_p99']:.3g} rad/s, "
+            f"{b['cut_p99_over_natural_p99']:.2f}x the natural p99 {b['natural_velocity_jump_p99']:.3g}"
+        )
+    lines.append(text)
     return lines
 
 
@@ -250,6 +286,7 @@ def _print_summary(path, db, clips=(), what: str = "", notes=(), before=None) ->
 
 def run_info(args) -> int:
     from engine.graph import avdb, database
+    from engine.synthesis import bridges
     from engine.synthesis import walk as synthesis
     from engine.text import printable
 
@@ -262,8 +299,12 @@ def run_info(args) -> int:
             n = write_transitions(db, tmp)
         print(f"wrote {n} transitions to {printable(str(args.transitions))}", file=sys.stderr)
     d = database.describe_database(db)
+    note = avdb.old_format_note(db)
+    if note:
+        d["warnings"].append(note)
     if not args.no_quality:
         d["quality"] = synthesis.measure_quality(db)
+        d["bridge_quality"] = bridges.bridge_quality(db)
     if args.json:
         print(json.dumps(d, indent=1, allow_nan=False))
         return 0
@@ -282,6 +323,8 @@ def run_info(args) -> int:
     print("  sources (the folder of each file): frames in the graph")
     for src, t in d["sources"].items():
         print(f"    {printable(src)}: {t['frames_in_graph']} of {t['frames']} ({t['clips']} clips)")
+    for line in label_lines(d):
+        print(line)
     for c in d["clip_list"]:
         print(f"  clip {printable(c['name'])}: {c['frames']} frames, {c['frames_in_graph']} in the graph")
     for w in d["coverage_warnings"]:

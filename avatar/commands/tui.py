@@ -74,7 +74,7 @@ def run(args) -> int:
 
     screen = args.screen
     if screen == "auto":
-        has_clips = any(any((root / c).glob("*.bvh")) for c in ("walk", "run"))
+        has_clips = any(root.glob("*/*.bvh"))
         screen = "synthesis" if has_clips or (root / ".avatar" / "default.avdb").is_file() else "archive"
     app = AvatarApp(
         root,

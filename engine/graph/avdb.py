@@ -38,6 +38,7 @@ import zlib
 import numpy as np
 
 from engine import limits
+from engine.labels import category
 
 from .database import FORMAT, VERSION, Database, DatabaseError, Settings
 
@@ -56,10 +57,21 @@ _ARRAYS = {  # name -> (dtype, ndim)
     "cand_src": ("int32", 1),
     "cand_dst": ("int32", 1),
     "cand_dist": ("float32", 1),
+    "labels": ("bool", 2),
+    "clip_frame_times": ("float64", 1),
+    "bridge_src": ("int32", 1),
+    "bridge_dst": ("int32", 1),
+    "bridge_dist": ("float32", 1),
+}
+#: the arrays of version 1 files (written before labels and bridges)
+_ARRAYS_V1 = {
+    k: v
+    for k, v in _ARRAYS.items()
+    if k not in ("labels", "clip_frame_times", "bridge_src", "bridge_dst", "bridge_dist")
 }
 _META = "meta"
 _MEMBERS = {f"{k}.npy" for k in (*_ARRAYS, _META)}
-_META_KEYS = {
+_META_KEYS_V1 = {
     "format",
     "version",
     "settings",
@@ -71,6 +83,7 @@ _META_KEYS = {
     "arrays",
     "checksum",
 }
+_META_KEYS = _META_KEYS_V1 | {"label_names"}
 _ORDERS = {"XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX", ""}
 _CHUNK = 1 << 20  # values checked per step (bounded temporaries)
 MAP_BYTES = 256 << 20  # databases larger than this are memory-mapped rather than read into memory
@@ -104,6 +117,7 @@ def save_database(db: Database, path: str | os.PathLike[str]) -> None:
         "clip_names": list(db.clip_names),
         "counts": {k: int(v) for k, v in db.counts.items()},
         "warnings": list(db.warnings),
+        "label_names": list(db.label_names),
         "arrays": {k: {"dtype": a.dtype.str, "shape": list(a.shape), "sha256": _digest(a)} for k, a in arrays.items()},
     }
     meta["checksum"] = _meta_digest(meta)
@@ -276,12 +290,15 @@ def _meta(raw: memoryview) -> dict:
         raise _Bad(f"metadata is not valid JSON ({str(exc)[:80]})") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise _Bad("not an avatar motion database")
-    if meta.get("version") != VERSION:
-        raise _Bad(f"database format version {str(meta.get('version'))[:20]!r}; this avatar reads version {VERSION}")
+    if meta.get("version") not in (1, VERSION):
+        raise _Bad(
+            f"database format version {str(meta.get('version'))[:20]!r}; this avatar reads versions 1 to {VERSION}"
+        )
     if json.dumps(meta).encode() != text:
         raise _Bad("metadata is not in the form avatar writes (padded or edited: the file was modified)")
-    if set(meta) != _META_KEYS:
-        raise _Bad(f"metadata keys {sorted(set(meta) ^ _META_KEYS)[:5]} are wrong")
+    keys = _META_KEYS if meta["version"] == VERSION else _META_KEYS_V1
+    if set(meta) != keys:
+        raise _Bad(f"metadata keys {sorted(set(meta) ^ keys)[:5]} are wrong")
     if meta["checksum"] != _meta_digest(meta):
         raise _Bad("metadata checksum mismatch (the file was modified)")
     _schema(meta)
@@ -298,13 +315,14 @@ def _schema(meta: dict) -> None:
     _strings(meta["clip_names"], "clip_names", 4096)
     _strings(meta["warnings"], "warnings", 4096)
     _strings(meta["orders"], "orders", 3)
+    _strings(meta.get("label_names", []), "label_names", 64)
     if not set(meta["orders"]) <= _ORDERS:
         raise _Bad("metadata orders must be Euler orders like 'ZXY'")
     c = meta["counts"]
     if not isinstance(c, dict) or not all(type(v) is int and v >= 0 for v in c.values()):
         raise _Bad("metadata counts must be whole numbers >= 0")
     a = meta["arrays"]
-    if not isinstance(a, dict) or set(a) != set(_ARRAYS):
+    if not isinstance(a, dict) or set(a) != set(_ARRAYS if meta["version"] == VERSION else _ARRAYS_V1):
         raise _Bad("metadata arrays must list exactly the database's arrays")
     for k, info in a.items():
         if not (
@@ -364,11 +382,12 @@ def _load(path: str | os.PathLike[str], verify: bool) -> Database:
             raise _Bad("not an avatar motion database (make one with avatar db create)")
         members = _members(fh, size, buf, limits.MAX_INFLATED_BYTES)
     meta = _meta(members.pop("meta.npy"))
-    missing = sorted(set(_ARRAYS) - {n[:-4] for n in members})
-    if missing:
-        raise _Bad(f"missing arrays {missing}")
+    kinds = _ARRAYS if meta["version"] == VERSION else _ARRAYS_V1
+    missing = sorted(set(kinds) - {n[:-4] for n in members})
+    if missing or len(members) != len(kinds):
+        raise _Bad(f"missing arrays {missing}" if missing else "members that this version does not have")
     arrays = {}
-    for k, (dt, nd) in _ARRAYS.items():
+    for k, (dt, nd) in kinds.items():
         a = _npy(k, members[f"{k}.npy"], dt, nd)
         if list(a.shape) != meta["arrays"][k]["shape"] or meta["arrays"][k]["dtype"] != a.dtype.str:
             raise _Bad(f"array {k} has the wrong type or shape")
@@ -400,11 +419,41 @@ def _load(path: str | os.PathLike[str], verify: bool) -> Database:
         arrays["cand_dist"],
         dict(meta["counts"]),
         tuple(meta["warnings"]),
+        *_labels_and_bridges(meta, arrays),
     )
     problem = database_problem(db)
     if problem:
         raise _Bad(f"inconsistent database: {problem}")
     return db
+
+
+def _labels_and_bridges(meta: dict, arrays: dict) -> tuple:
+    """label_names, labels, clip_frame_times and the bridges of a file; a version 1 file (from
+    before labels) gets its labels from its clips' folders and no bridges."""
+    if meta["version"] == VERSION:
+        keys = ("labels", "clip_frame_times", "bridge_src", "bridge_dst", "bridge_dist")
+        return (tuple(meta["label_names"]), *(arrays[k] for k in keys))
+    starts = arrays["starts"]
+    cats = [category(n) for n in meta["clip_names"]]
+    names = tuple(sorted({c for c in cats if c}))
+    labels = np.zeros((int(starts[-1]), len(names)), bool)
+    for c, cat in enumerate(cats):
+        if cat:
+            labels[starts[c] : starts[c + 1], names.index(cat)] = True
+    z = np.zeros(0, np.int32)
+    return names, labels, np.zeros(len(cats)), z, z, np.zeros(0, np.float32)
+
+
+def old_format_note(db: Database) -> str | None:
+    """One line for a database whose frames could not all be labelled (a version 1 file whose
+    clips have no folder), saying how to rebuild it; None otherwise."""
+    unlabelled = int(np.count_nonzero(~db.labels.any(axis=1))) if db.labels.size or db.num_frames else 0
+    if not unlabelled or db.clip_frame_times.any():
+        return None
+    return (
+        f"{unlabelled} of {db.num_frames} frames have no label: this database was written before labels and "
+        "its clips have no folder; rebuild it from the archive with avatar db create DB --base ARCHIVE/*/*.bvh"
+    )
 
 
 def _check_settings(s: Settings) -> None:
@@ -479,4 +528,20 @@ def database_problem(db: Database) -> str | None:
         return "a joint weight is negative or not finite"
     if not _all(db.cand_dist, lambda c: (c >= 0) & np.isfinite(c)):
         return "a transition distance is negative or not finite"
+    if db.labels.shape != (F, len(db.label_names)) or len(set(db.label_names)) != len(db.label_names):
+        return "the labels do not fit the frames"
+    if db.clip_frame_times.shape != (C,) or not _all(db.clip_frame_times, lambda c: (c >= 0) & (c < 3600)):
+        return "a clip's frame time is out of range"
+    B = len(db.bridge_src)
+    if not (B == len(db.bridge_dst) == len(db.bridge_dist)):
+        return "the bridge arrays differ in length"
+    if B and not (
+        db.bridge_src.min() >= 0
+        and db.bridge_dst.min() >= 0
+        and db.bridge_src.max() < F - 1
+        and db.bridge_dst.max() < F
+    ):
+        return "a bridge names a frame outside the database"
+    if not _all(db.bridge_dist, lambda c: (c >= 0) & np.isfinite(c)):
+        return "a bridge distance is negative or not finite"
     return None

@@ -14,22 +14,23 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 
 from engine import kinematics, quat
+from engine import labels as frame_labels
 from engine.errors import AvatarError
 from engine.motion import Motion
 
 from . import candidates, cleanup, contacts, distances, features, motion_graph, pruning
 
 FORMAT = "avatar-motion-database"
-VERSION = 1
+VERSION = 2  # 2: labels per frame, the clips' source frame times, bridges (1 is still read)
 
 
 class DatabaseError(AvatarError, ValueError):
@@ -62,7 +63,11 @@ class Settings:
     prune: "scc" (largest strongly connected component) or "future_cost" (Schoedl et al.).
     max_per_frame: keep at most this many jumps leaving each frame; 0: all; -1 (the default):
     engine.graph.candidates.default_cap for the database's size, resolved as it grows.
-    candidates: how the transitions were found, "exact" or "ann" (engine.graph.candidates)."""
+    candidates: how the transitions were found, "exact" or "ann" (engine.graph.candidates).
+    bridges: connect frames outside the largest strongly connected component to it with
+    bridges (engine.synthesis.bridges): transitions under the looser `bridge_threshold`,
+    blended over `bridge_blend_time`, kept when the blended cut's velocity jump is at most
+    `bridge_quality` x the natural 99th percentile."""
 
     fps: float = 30.0
     sigma_factor: float = 0.1
@@ -84,6 +89,10 @@ class Settings:
     window: float = 1.0 / 30.0
     sigma_from_data: bool = False
     candidates: str = "exact"
+    bridges: bool = True
+    bridge_threshold: float = 1e-4
+    bridge_blend_time: float = 2.0 / 3.0
+    bridge_quality: float = 1.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "weights", tuple((str(k), float(v)) for k, v in dict(self.weights).items()))
@@ -107,6 +116,10 @@ class Settings:
             raise ValueError("max_per_frame must be >= 0 (or -1: the default cap for the database's size)")
         if self.candidates not in ("exact", "ann"):
             raise ValueError("candidates must be 'exact' or 'ann'")
+        if not (0.0 < self.bridge_threshold < 1.0):
+            raise ValueError("bridge_threshold must be in (0, 1)")
+        if not (self.bridge_blend_time >= 0 and self.bridge_quality > 0):
+            raise ValueError("bridge_blend_time must be >= 0 and bridge_quality > 0")
 
     @property
     def min_jump_frames(self) -> int:
@@ -148,7 +161,12 @@ class Database:
     converted); contacts (F, 2) bool, left and right foot; weights (J,) joint weights in use;
     cand_src / cand_dst / cand_dist: jumps after the threshold, local-maxima, nearby and
     contact rules (engine.graph.motion_graph); counts: transitions left after each rule.
-    `graph` (derived) applies the top_k and dead-end rules and lists successors per frame."""
+    label_names (L,) and labels (F, L) bool: what each frame is (engine.labels);
+    clip_frame_times (C,): each clip's source frame time, seconds (0: not known, a file from
+    before labels); bridge_src / bridge_dst / bridge_dist: bridges between strongly connected
+    components (engine.synthesis.bridges), blended over settings.bridge_blend_time.
+    `graph` (derived) applies the top_k and dead-end rules, adds the bridges and lists
+    successors per frame."""
 
     settings: Settings
     names: tuple[str, ...]
@@ -169,6 +187,19 @@ class Database:
     cand_dist: npt.NDArray[np.float32]  # (T,)
     counts: dict = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
+    label_names: tuple[str, ...] = ()
+    labels: npt.NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), bool))  # (F, L)
+    clip_frame_times: npt.NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))  # (C,)
+    bridge_src: npt.NDArray[np.int32] = field(default_factory=lambda: np.zeros(0, np.int32))
+    bridge_dst: npt.NDArray[np.int32] = field(default_factory=lambda: np.zeros(0, np.int32))
+    bridge_dist: npt.NDArray[np.float32] = field(default_factory=lambda: np.zeros(0, np.float32))
+
+    def __post_init__(self) -> None:
+        F, C = self.rotations.shape[0], len(self.clip_names)
+        if self.labels.shape[0] != F and self.labels.size == 0:
+            object.__setattr__(self, "labels", np.zeros((F, len(self.label_names)), bool))
+        if len(self.clip_frame_times) != C and self.clip_frame_times.size == 0:
+            object.__setattr__(self, "clip_frame_times", np.zeros(C))
 
     # ---- sizes and derived arrays ----------------------------------------------------------
     @property
@@ -202,7 +233,36 @@ class Database:
         s = self.settings
         cand = pruning.Candidates(self.cand_src, self.cand_dst, self.cand_dist, self.counts)
         cap = s.max_per_frame if s.max_per_frame >= 0 else candidates.default_cap(self.num_frames)
-        return pruning.finalize_graph(self.num_frames, self.starts, cand, s.sigma, cap, s.prune)
+        extra = (self.bridge_src, self.bridge_dst, self.bridge_dist)
+        return pruning.finalize_graph(self.num_frames, self.starts, cand, s.sigma, cap, s.prune, extra=extra)
+
+    @cached_property
+    def bridge_set(self) -> frozenset[tuple[int, int]]:
+        """The bridges as (source, target) frame pairs."""
+        return frozenset(zip(self.bridge_src.tolist(), self.bridge_dst.tolist(), strict=True))
+
+    def label_mask(self, label: str) -> np.ndarray:
+        """(F,) bool: the frames that carry `label` (DatabaseError listing the labels if none do)."""
+        n = frame_labels.normalize(label)
+        if n not in self.label_names:
+            have = ", ".join(self.label_names) or "none"
+            raise DatabaseError(None, f"no frame is labelled {label[:40]!r}; the database's labels: {have}")
+        return self.labels[:, self.label_names.index(n)]
+
+    def frame_labels(self, frame: int) -> tuple[str, ...]:
+        return tuple(n for n, on in zip(self.label_names, self.labels[frame].tolist(), strict=True) if on)
+
+    def source_frames(self, frames: npt.ArrayLike) -> np.ndarray:
+        """The source frame (the clip file's own numbering) of database frames."""
+        f = np.asarray(frames, dtype=np.int64)
+        c = self.clip_of_frame[f]
+        k = f - self.starts[c]
+        a, b = self.clip_ranges[c, 0], self.clip_ranges[c, 1]
+        ft = self.clip_frame_times[c]
+        n = self.starts[c + 1] - self.starts[c]
+        est = n / np.maximum(b - a, 1) / self.settings.fps  # files from before labels: the ratio of lengths
+        step = 1.0 / (self.settings.fps * np.where(ft > 0, ft, est))
+        return np.minimum(a + np.round(k * step).astype(np.int64), np.maximum(b - 1, a))
 
     @cached_property
     def facing(self) -> np.ndarray:
@@ -352,12 +412,43 @@ def _walk_in_place(m: Motion, label: str) -> tuple[Motion, str | None]:
 # ---- create and add --------------------------------------------------------------------------
 #: progress(fraction, what): told how a build goes, from the building thread; raising from it cancels.
 Progress = Callable[[float, str], object]
-#: a clip (or one usable segment of it) as it goes into a database: (label, motion, (first, stop) frames)
-_Row = tuple[str, Motion, tuple[int, int]]
+#: sidecar label ranges per clip name (engine.labels), in the clip's own frame numbering
+ClipLabels = Mapping[str, Sequence[frame_labels.LabelRange]]
+
+
+class _Row(NamedTuple):
+    """A clip (or one usable segment of it) as it goes into a database. motion None: a clip
+    kept from an earlier database (add_clips' full rebuild)."""
+
+    name: str
+    motion: Any  # Motion | None
+    rng: tuple[int, int]  # source frames (first, stop)
+    frame_time: float  # the source's frame time (0: not known)
+    labels: dict[str, np.ndarray]  # label -> (frames,) bool
+
+
+def _row_labels(
+    name: str, n: int, rng: tuple[int, int], frame_time: float, fps: float, ranges: Sequence[frame_labels.LabelRange]
+) -> dict[str, np.ndarray]:
+    """The labels of a segment's n frames: its category everywhere, the sidecar's on their ranges."""
+    out: dict[str, np.ndarray] = {}
+    cat = frame_labels.category(name)
+    if cat:
+        out[cat] = np.ones(n, bool)
+    if ranges:
+        src = rng[0] + np.round(np.arange(n) / (fps * frame_time)).astype(np.int64)
+        src = np.minimum(src, max(rng[1] - 1, rng[0]))
+        for r in ranges:
+            m = (src >= r.start) & (src < r.end)
+            out[r.label] = out.get(r.label, np.zeros(n, bool)) | m
+    return out
 
 
 def _prepare_all(
-    clips: list[tuple[str, Motion]], settings: Settings, progress: Progress | None = None
+    clips: list[tuple[str, Motion]],
+    settings: Settings,
+    progress: Progress | None = None,
+    labels: ClipLabels | None = None,
 ) -> tuple[list[_Row], set[str], list[str]]:
     rows: list[_Row] = []
     flips: set[str] = set()
@@ -370,13 +461,15 @@ def _prepare_all(
         except ValueError as exc:  # engine.ConversionError: not a humanoid we can convert
             raise DatabaseError(name, f"cannot add this clip: {exc}") from exc
         flips.update(f)
+        ranges = (labels or {}).get(name, ())
         for k, (m, rng) in enumerate(segs):
             label = name if len(segs) == 1 else f"{name}#{k}"
             if settings.clean:
                 m, note = _walk_in_place(m, label)
                 if note:
                     notes.append(note)
-            rows.append((label, m, rng))
+            ft = float(motion.frame_time)
+            rows.append(_Row(label, m, rng, ft, _row_labels(name, m.num_frames, rng, ft, settings.fps, ranges)))
     return rows, flips, notes
 
 
@@ -388,8 +481,11 @@ def create_database(
     method: str = "exact",
     scheduler: str | None = None,
     seed: int = 0,
+    labels: ClipLabels | None = None,
 ) -> Database:
     """A database from clips (a Motion, or a list of (name, Motion)); the first fixes the skeleton.
+    Frames carry their clip's category (engine.labels.category) and the ranges `labels`
+    gives per clip name (a sidecar's: engine.labels.clip_ranges).
 
     progress(fraction, what), if given, is called as the work goes on (from the calling
     thread); an exception raised from it stops the build and propagates (a cancel).
@@ -402,10 +498,10 @@ def create_database(
     if method == "ann" and scheduler:
         raise ValueError("a Dask scheduler runs exact builds: use --candidates exact with --scheduler")
     clips = [(name, base)] if isinstance(base, Motion) else list(base)
-    rows, flips, notes = _prepare_all(clips, settings, progress)
+    rows, flips, notes = _prepare_all(clips, settings, progress, labels)
     if not rows:
         raise DatabaseError(None, "the clips have no usable frames")
-    m0 = rows[0][1]
+    m0 = rows[0].motion
     empty = _empty(settings, m0, _weights(m0.names, settings, flips), _warnings(flips, notes))
     rot, root, starts = _stack(empty, rows)
     settings = dataclasses.replace(settings, candidates=candidates.resolve_method(method, int(starts[-1])))
@@ -444,8 +540,10 @@ def add_clips(
     clips: Iterable[tuple[str, Motion]],
     progress: Progress | None = None,
     notes: list[str] | None = None,
+    labels: ClipLabels | None = None,
 ) -> Database:
-    """The database `create_database` would build from db's clips and these: [(name, Motion)].
+    """The database `create_database` would build from db's clips and these: [(name, Motion)]
+    (labels: as for create_database; the database's bridges are dropped: find them again).
 
     Incremental where that is exact: when the joint weights and sigma stay the same, only
     pairs that touch the new frames are computed. sigma changes when it is derived from the
@@ -453,8 +551,9 @@ def add_clips(
     clip has a flipping joint that counted so far; then every distance is computed again.
     notes, if given, gets a plain-words line saying which happened. progress: as for create."""
     s = db.settings
-    rows, flips, clip_notes = _prepare_all(list(clips), s, progress)
-    for label, m, _ in rows:
+    rows, flips, clip_notes = _prepare_all(list(clips), s, progress, labels)
+    db = drop_bridges(db)
+    for label, m, *_ in rows:
         if tuple(m.names) != db.names or not np.array_equal(m.parents, db.parents):
             raise DatabaseError(
                 None, f"{label}: its skeleton differs from the database's ({len(m.names)} joints vs {len(db.names)})"
@@ -485,7 +584,10 @@ def add_clips(
                 f"sigma changed from {s.sigma:.4g} to {sigma:.4g} (sigma_factor x the mean distance of all clips)"
             )
         notes.append("every distance was computed again: " + "; ".join(why))
-    old = [(n, None, rng) for n, rng in zip(db.clip_names, db.clip_ranges, strict=True)]
+    old = [
+        _Row(n, None, (int(rng[0]), int(rng[1])), float(ft), {})
+        for n, rng, ft in zip(db.clip_names, db.clip_ranges, db.clip_frame_times, strict=True)
+    ]
     empty = dataclasses.replace(
         db,
         settings=dataclasses.replace(s, sigma=sigma, sigma_from_data=from_data),
@@ -501,9 +603,13 @@ def add_clips(
         cand_dst=np.zeros(0, np.int32),
         cand_dist=np.zeros(0, np.float32),
         counts={k: 0 for k in motion_graph.STAGES[:5]},
+        label_names=(),
+        labels=np.zeros((0, 0), bool),
+        clip_frame_times=np.zeros(0),
     )
     empty.__dict__.pop("features", None)
-    return _append(empty, old + rows, progress, X, (db.rotations, db.root, db.contacts, db.starts))
+    kept = {n: db.labels[:, k] for k, n in enumerate(db.label_names)}
+    return _append(empty, old + rows, progress, X, (db.rotations, db.root, db.contacts, db.starts), kept)
 
 
 #: Settings that only change the last pruning steps or the blending: no distances to recompute.
@@ -522,41 +628,46 @@ def retune(db: Database, **changes: Any) -> Database:
 
 
 def _stack(db: Database, rows: list[_Row]) -> tuple[np.ndarray, np.ndarray, npt.NDArray[np.int64]]:
-    rot = np.concatenate([db.rotations] + [m.rotations for _, m, _ in rows])
-    root = np.concatenate([db.root] + [m.root for _, m, _ in rows])
-    lengths = [db.num_frames] + [m.num_frames for _, m, _ in rows]
-    starts = np.concatenate((db.starts, db.num_frames + np.cumsum([m.num_frames for _, m, _ in rows], dtype=np.int64)))
+    rot = np.concatenate([db.rotations] + [r.motion.rotations for r in rows])
+    root = np.concatenate([db.root] + [r.motion.root for r in rows])
+    lengths = [db.num_frames] + [r.motion.num_frames for r in rows]
+    starts = np.concatenate((db.starts, db.num_frames + np.cumsum(lengths[1:], dtype=np.int64)))
     assert starts[-1] == sum(lengths)
     return rot, root, starts
 
 
 def _append(
     db: Database,
-    rows: list[tuple[str, Any, tuple[int, int]]],  # Motion, or None for clips kept from `old`
+    rows: list[_Row],  # motion None for clips kept from `old`
     progress: Progress | None,
     X: np.ndarray,
     old: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+    old_labels: dict[str, np.ndarray] | None = None,
     scheduler: str | None = None,
     seed: int = 0,
 ) -> Database:
-    """db plus clips `rows` [(label, Motion, source range)]; X: the features of all frames.
-    old = (rotations, root, contacts, starts) of clips given in rows with Motion None (kept
-    from an earlier database, in front of the others). scheduler, seed: as for create."""
+    """db plus clips `rows`; X: the features of all frames. old = (rotations, root, contacts,
+    starts) of clips given in rows with motion None (kept from an earlier database, in front
+    of the others), old_labels their labels. scheduler, seed: as for create."""
     s = db.settings
     if not rows:
         return db
+    fresh = [r for r in rows if r.motion is not None]
     if old is not None:
-        k = int(sum(m is None for _, m, _ in rows))
+        k = len(rows) - len(fresh)
         o_rot, o_root, o_cont, o_starts = old
-        fresh = [r for r in rows if r[1] is not None]
-        rot = np.concatenate([o_rot] + [m.rotations for _, m, _ in fresh])
-        root = np.concatenate([o_root] + [m.root for _, m, _ in fresh])
-        starts = np.concatenate((o_starts, len(o_rot) + np.cumsum([m.num_frames for _, m, _ in fresh], dtype=np.int64)))
-        cont = np.concatenate([o_cont] + [_clip_contacts(m, s) for _, m, _ in fresh])
+        rot = np.concatenate([o_rot] + [r.motion.rotations for r in fresh])
+        root = np.concatenate([o_root] + [r.motion.root for r in fresh])
+        lengths = [r.motion.num_frames for r in fresh]
+        starts = np.concatenate((o_starts, len(o_rot) + np.cumsum(lengths, dtype=np.int64)))
+        cont = np.concatenate([o_cont] + [_clip_contacts(r.motion, s) for r in fresh])
         assert len(o_starts) == k + 1
+        base = [(old_labels or {}, len(o_rot))]
     else:
         rot, root, starts = _stack(db, rows)
-        cont = np.concatenate([db.contacts] + [_clip_contacts(m, s) for _, m, _ in rows])
+        cont = np.concatenate([db.contacts] + [_clip_contacts(r.motion, s) for r in rows])
+        base = [({n: db.labels[:, c] for c, n in enumerate(db.label_names)}, db.num_frames)]
+    names, matrix = _label_matrix(base + [(r.labels, r.motion.num_frames) for r in fresh])
     assert len(X) == len(rot) == starts[-1]
     step = None if progress is None else (lambda f: progress(0.3 + 0.7 * f, "transitions"))
     cand = candidates.build_candidates(
@@ -579,8 +690,11 @@ def _append(
     counts = {k: int(db.counts.get(k, 0)) + int(cand.counts[k]) for k in cand.counts}
     new = dataclasses.replace(
         db,
-        clip_names=db.clip_names + tuple(label for label, _, _ in rows),
-        clip_ranges=np.concatenate((db.clip_ranges, np.array([rng for _, _, rng in rows], np.int64).reshape(-1, 2))),
+        clip_names=db.clip_names + tuple(r.name for r in rows),
+        clip_ranges=np.concatenate((db.clip_ranges, np.array([r.rng for r in rows], np.int64).reshape(-1, 2))),
+        clip_frame_times=np.concatenate((db.clip_frame_times, np.array([r.frame_time for r in rows], float))),
+        label_names=names,
+        labels=matrix,
         starts=starts,
         rotations=rot,
         root=root,
@@ -592,6 +706,48 @@ def _append(
     )
     new.__dict__["features"] = X  # cached_property: already computed
     return new
+
+
+def _label_matrix(parts: list[tuple[dict[str, np.ndarray], int]]) -> tuple[tuple[str, ...], np.ndarray]:
+    """Label names (sorted) and the (F, L) matrix of consecutive parts [(label -> mask, frames)]."""
+    names = tuple(sorted({n for d, _ in parts for n in d}))
+    out = np.zeros((sum(n for _, n in parts), len(names)), bool)
+    at = 0
+    for d, n in parts:
+        for k, name in enumerate(names):
+            if name in d:
+                out[at : at + n, k] = d[name]
+        at += n
+    return names, out
+
+
+def drop_bridges(db: Database) -> Database:
+    """db without bridges (its clips changed: they are found again for the new graph)."""
+    if not len(db.bridge_src):
+        return db
+    new = dataclasses.replace(
+        db,
+        bridge_src=np.zeros(0, np.int32),
+        bridge_dst=np.zeros(0, np.int32),
+        bridge_dist=np.zeros(0, np.float32),
+    )
+    new.__dict__["features"] = db.features
+    return new
+
+
+def label_summary(db: Database) -> dict[str, dict[str, int]]:
+    """Per label: frames, frames in the graph, and clips."""
+    alive = db.graph.alive
+    cid = db.clip_of_frame
+    out = {}
+    for k, n in enumerate(db.label_names):
+        m = db.labels[:, k]
+        out[n] = {
+            "frames": int(m.sum()),
+            "frames_in_graph": int((m & alive).sum()),
+            "clips": int(len(np.unique(cid[m]))),
+        }
+    return out
 
 
 def describe_database(db: Database) -> dict:
@@ -621,6 +777,8 @@ def describe_database(db: Database) -> dict:
         "warnings": list(db.warnings),
         "coverage_warnings": coverage.warnings(rows),
         "sources": coverage.source_totals(rows),
+        "labels": label_summary(db),
+        "bridges": int(len(db.bridge_src)),
         "clip_list": [
             {
                 "name": r["name"],

@@ -233,7 +233,7 @@ def pair_transitions(k, j, s, counts: dict, starts, contact_codes, min_jump: int
     b = valid[j]
     src = np.concatenate((k[a] - 1, j[b] - 1)).astype(np.int32)
     dst = np.concatenate((j[a], k[b])).astype(np.int32)
-    dist = np.concatenate((s[a], s[b])).astype(np.float32)
+    dist = np.maximum(np.concatenate((s[a], s[b])), 0).astype(np.float32)  # stop-gap until graph-fixes merges
     counts["local_maxima"] = len(src)
     # nearby: same clip and |j - (i + 1)| <= min_jump
     near = (cid[src] == cid[dst]) & (np.abs(dst.astype(np.int64) - src - 1) <= min_jump)

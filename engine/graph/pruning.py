@@ -129,11 +129,25 @@ class Graph:
 
 
 def finalize_graph(
-    F, starts, cand: Candidates, sigma: float, max_per_frame: int = 0, prune: str = "scc", alpha: float = 0.99
+    F,
+    starts,
+    cand: Candidates,
+    sigma: float,
+    max_per_frame: int = 0,
+    prune: str = "scc",
+    alpha: float = 0.99,
+    extra: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> Graph:
-    """Apply the top_k cap and the dead-end rule to candidates; build successor lists."""
+    """Apply the top_k cap and the dead-end rule to candidates; build successor lists.
+    extra: (src, dst, dist) transitions added after the cap (bridges), before the dead-end rule."""
     src, dst, dist = cap_per_frame(cand.src, cand.dst, cand.dist, max_per_frame)
     counts = {"top_k": int(len(src))}
+    if extra is not None and len(extra[0]):
+        src = np.concatenate((src, extra[0])).astype(np.int32)
+        dst = np.concatenate((dst, extra[1])).astype(np.int32)
+        dist = np.concatenate((dist, extra[2])).astype(np.float32)
+        order = np.lexsort((dist, src))
+        src, dst, dist = src[order], dst[order], dist[order]
     if prune == "scc":
         alive = largest_scc(F, starts, src, dst)
     elif prune == "future_cost":

@@ -109,16 +109,17 @@ def root_path(track: RootTrack, path: np.ndarray, position=None, facing=None) ->
     return P, Y
 
 
-def quintic(x0: np.ndarray, v0: np.ndarray, s, n: int) -> np.ndarray:
+def quintic(x0: np.ndarray, v0: np.ndarray, s, n) -> np.ndarray:
     """x(s) of the decay with x(0) = x0, x'(0) = v0, x''(0) = 0, reaching 0 (with x', x'')
-    at s = n; 0 from n on. x0, v0 (..., D); s broadcasts against (...).
+    at s = n; 0 from n on. x0, v0 (..., D); s and n (a number, or an array shaped like s)
+    broadcast against (...).
     x = x0 (1 - 10u^3 + 15u^4 - 6u^5) + v0 n (u - 6u^3 + 8u^4 - 3u^5), u = s / n."""
-    T = float(max(n, 1))
+    T = np.maximum(np.asarray(n, dtype=float), 1.0)
     u = np.clip(np.asarray(s, dtype=float) / T, 0.0, 1.0)[..., None]
     u2 = u * u
     u3 = u2 * u
     b0 = 1.0 + u3 * (-10.0 + u * (15.0 - 6.0 * u))
-    b1 = T * (u + u3 * (-6.0 + u * (8.0 - 3.0 * u)))
+    b1 = T[..., None] * (u + u3 * (-6.0 + u * (8.0 - 3.0 * u)))
     return x0 * b0 + v0 * b1
 
 
@@ -261,9 +262,12 @@ def render(
     position=None,
     facing=None,
     feet: Feet | None = None,
+    bridges: frozenset[tuple[int, int]] = frozenset(),
+    bridge_frames: int = 0,
 ):
     """Output local rotations (n, J, 4) and root positions (n, 3) along a frame path, blended
-    (and, with `feet`, feet held while blends fade)."""
+    (and, with `feet`, feet held while blends fade). Jumps listed in `bridges` (source, target)
+    blend over bridge_frames instead of blend_frames."""
     path = np.asarray(path, dtype=np.int64)
     n = len(path)
     J = rotations.shape[1]
@@ -272,9 +276,13 @@ def render(
     q[:, 0] = track.tilt[path]
     height = track.height[path].copy()
     jumps = np.flatnonzero(path[1:] != path[:-1] + 1) + 1  # output index of each jump's target
-    if len(jumps) and blend_frames > 0:
+    nb = np.full(len(jumps), int(blend_frames), dtype=np.int64)  # each jump's blend window
+    if bridges:
+        nb[[(int(path[t - 1]), int(path[t])) in bridges for t in jumps]] = int(bridge_frames)
+    if len(jumps) and nb.max() > 0:
         gap = np.diff(np.concatenate(([-(10**6)], jumps)))
-        alone = gap > blend_frames  # the previous offset has ended, at t and at t - 1
+        prev_n = np.concatenate(([0], nb[:-1]))
+        alone = gap > prev_n  # the previous offset has ended, at t and at t - 1
         X0 = np.zeros((len(jumps), J, 3))
         V0 = np.zeros((len(jumps), J, 3))
         H0 = np.zeros((len(jumps), 1))
@@ -286,21 +294,21 @@ def render(
         for k in np.flatnonzero(~alone):  # inside the previous blend: in order
             t = int(jumps[k])
             prev = Offset(X0[k - 1], V0[k - 1], float(H0[k - 1, 0]), float(HV0[k - 1, 0]))
-            o = jump_offset(rotations, track, prev, int(gap[k]), blend_frames, int(path[t - 1]), int(path[t]))
+            o = jump_offset(rotations, track, prev, int(gap[k]), int(prev_n[k]), int(path[t - 1]), int(path[t]))
             X0[k], V0[k], H0[k, 0], HV0[k, 0] = o.x0, o.v0, o.h0, o.hv0
         t_all = np.arange(n)
         k_of = np.searchsorted(jumps, t_all, side="right") - 1
         act = np.flatnonzero(k_of >= 0)
         s = t_all[act] - jumps[k_of[act]]
-        live = s < blend_frames
+        live = s < nb[k_of[act]]
         act, s = act[live], s[live]
         k = k_of[act]
-        x = quintic(X0[k], V0[k], s[:, None], blend_frames)
+        x = quintic(X0[k], V0[k], s[:, None], nb[k][:, None])
         q[act] = quat.mul(quat.exp(x), q[act])
-        height[act] += quintic(H0[k], HV0[k], s, blend_frames)[:, 0]
+        height[act] += quintic(H0[k], HV0[k], s, nb[k])[:, 0]
     q[:, 0] = quat.mul(quat.from_yaw(Y), q[:, 0])
     root = np.stack((P[:, 0], height, P[:, 1]), axis=1)
-    if feet is not None and len(jumps) and blend_frames > 1:
+    if feet is not None and len(jumps) and nb.max() > 1:
         t = act[(s >= 1)]  # frames inside a fading blend, after its jump frame
         t = t[t >= 1]
         if len(t):

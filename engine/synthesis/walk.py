@@ -37,6 +37,22 @@ def _blend_frames(db: Database, blend_time: float | None = None) -> int:
     return max(0, int(round(t * db.settings.fps)))
 
 
+def bridge_frames(db: Database) -> int:
+    """The blend window of a bridge (engine.synthesis.bridges), frames."""
+    return max(0, int(round(db.settings.bridge_blend_time * db.settings.fps)))
+
+
+def blend_window(db: Database, path: np.ndarray) -> np.ndarray:
+    """(n,) bool: output frames of a path inside a transition's blend window (the jump's
+    target and the frames after it while the blend fades; a bridge's window is longer)."""
+    path = np.asarray(path, dtype=np.int64)
+    out = np.zeros(len(path), bool)
+    n, nb, br = _blend_frames(db), bridge_frames(db), db.bridge_set
+    for t in np.flatnonzero(path[1:] != path[:-1] + 1) + 1:
+        out[t : t + max(1, nb if (int(path[t - 1]), int(path[t])) in br else n)] = True
+    return out
+
+
 def _default_dwell(db: Database, blend_time: float | None = None) -> int:
     """Frames a walk follows its clip after a jump: the blend window and one frame."""
     return _blend_frames(db, blend_time) + 1
@@ -151,7 +167,15 @@ def render_path(
     facing (radians) of the output at path[0] (default: the database's)."""
     check_output_frames(len(path), db.rotations.shape[1])  # type: ignore[arg-type]
     rot, root = blend.render(
-        db.rotations, _track(db), np.asarray(path), _blend_frames(db, blend_time), position, facing, _feet(db)
+        db.rotations,
+        _track(db),
+        np.asarray(path),
+        _blend_frames(db, blend_time),
+        position,
+        facing,
+        _feet(db),
+        db.bridge_set,
+        bridge_frames(db),
     )
     return db.skeleton_motion(rot, root)
 
@@ -388,6 +412,32 @@ def angular_velocity_jumps(rotations: np.ndarray, fps: float, joints: np.ndarray
     return out
 
 
+def quality_joints(db: Database) -> np.ndarray:
+    """The joints quality figures measure: those Lee et al. weigh (every joint if none is there)."""
+    from engine.graph.features import joint_weights
+
+    joints = np.flatnonzero(joint_weights(db.names, {}, "lee") > 0)
+    return joints if len(joints) else np.arange(db.rotations.shape[1])
+
+
+def natural_jumps(db: Database) -> np.ndarray:
+    """Frame-to-frame velocity changes inside the source clips (rad/s, quality_joints)."""
+    nat = [
+        angular_velocity_jumps(db.rotations[a:b], db.settings.fps, quality_joints(db))[2:]
+        for a, b in zip(db.starts[:-1].tolist(), db.starts[1:].tolist(), strict=True)
+    ]
+    return np.concatenate(nat) if nat else np.zeros(0)
+
+
+def cut_jumps(db: Database, path: np.ndarray, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+    """Output indices of a rendered path's cuts, and each cut's velocity jump (the larger of
+    the change into the jump's target and into the frame after it), as measure_quality takes them."""
+    jumps = angular_velocity_jumps(motion.rotations, db.settings.fps, quality_joints(db))
+    at = np.flatnonzero(path[1:] != path[:-1] + 1) + 1
+    at = at[at + 1 < len(path)]
+    return at, np.maximum(jumps[at], jumps[at + 1])
+
+
 def measure_quality(db: Database, frames: int = 3000, seed: int = 0) -> dict:
     """Transition smoothness and foot skating, measured on the source clips, on the raw jumps
     of the graph and on a blended random walk. Velocity jumps are in rad/s per frame over the
@@ -397,17 +447,9 @@ def measure_quality(db: Database, frames: int = 3000, seed: int = 0) -> dict:
     from engine.graph.contacts import foot_joints, foot_skating
 
     fps = db.settings.fps
-    from engine.graph.features import joint_weights
-
-    joints = np.flatnonzero(joint_weights(db.names, {}, "lee") > 0)
-    if len(joints) == 0:
-        joints = np.arange(db.rotations.shape[1])
+    joints = quality_joints(db)
     starts = db.starts
-    nat = []
-    for c in range(db.num_clips):
-        a, b = int(starts[c]), int(starts[c + 1])
-        nat.append(angular_velocity_jumps(db.rotations[a:b], fps, joints)[2:])
-    nat = np.concatenate(nat) if nat else np.zeros(0)
+    nat = natural_jumps(db)
     p99 = float(np.percentile(nat, 99)) if len(nat) else 0.0
     out = {"natural_velocity_jump_p50": float(np.median(nat)) if len(nat) else 0.0, "natural_velocity_jump_p99": p99}
     g = db.graph
@@ -428,13 +470,11 @@ def measure_quality(db: Database, frames: int = 3000, seed: int = 0) -> dict:
     path = random_walk(db, frames, seed)
     m = render_path(db, path)
     jumps = angular_velocity_jumps(m.rotations, fps, joints)
-    at = np.flatnonzero(path[1:] != path[:-1] + 1) + 1
-    at = at[at + 1 < len(path)]
+    at, cut = cut_jumps(db, path, m)
     n = max(_blend_frames(db), 1)
     window = np.zeros(len(path), bool)
     for t in at:
         window[t : t + n + 1] = True
-    cut = np.maximum(jumps[at], jumps[at + 1])
     if len(at):
         out.update(
             walk_transitions=int(len(at)),
