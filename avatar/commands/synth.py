@@ -1,4 +1,5 @@
-"""avatar synth DB --frames N --seed S -o OUT.bvh [--onto RIG.bvh] [--steer T:H,... | --follow PATH.json]"""
+"""avatar synth DB --frames N --seed S -o OUT.bvh [--onto RIG.bvh] [--steer T:H,... | --follow PATH.json]
+[--script "walk 4, run 3, jump"] [--provenance OUT.csv]"""
 
 from __future__ import annotations
 
@@ -47,6 +48,19 @@ def add_parser(sub) -> None:
         default=1.2,
         help="with --steer/--follow: walking speed asked, m/s (1.2)",
     )
+    p.add_argument(
+        "--script",
+        metavar='"LABEL SECONDS, ..."',
+        default=None,
+        help='play a timeline of labels, e.g. "walk 4, run 3, jump, walk 3" (a bare label: one occurrence); '
+        "the length is the script's (docs/synthesis.md)",
+    )
+    p.add_argument(
+        "--provenance",
+        metavar="OUT.csv",
+        default=None,
+        help="write where every output frame comes from: frame, clip, clip_frame, labels, blend",
+    )
     p.set_defaults(run=run)
 
 
@@ -87,12 +101,14 @@ def run(args) -> int:
     from engine.synthesis import walk as synthesis
     from engine.text import printable
 
-    check_outputs([("-o", args.output)], [args.db, args.follow, args.onto])
+    check_outputs([("-o", args.output), ("--provenance", args.provenance)], [args.db, args.follow, args.onto])
     db = avdb.load_database(args.db)
     if not db.graph.alive.any():
         raise UsageError(f"{args.db}: the database's graph is empty, nothing to walk (see avatar db info {args.db})")
     if args.steer or args.follow:
         return _run_steering(args, db)
+    if args.script is not None:
+        return _run_script(args, db)
     if args.start is not None:
         if args.start >= db.num_frames:
             raise UsageError(f"--start {args.start}: the database has frames 0 to {db.num_frames - 1}")
@@ -107,6 +123,40 @@ def run(args) -> int:
         say = save_motion(motion, tmp, args.onto)
     jumps = int((path[1:] != path[:-1] + 1).sum())
     print(f"wrote {printable(args.output)}: {len(path)} frames, {motion.num_joints} joints, {jumps} transitions{say}")
+    _write_provenance(args, db, path)
+    return 0
+
+
+def _write_provenance(args, db, path) -> None:
+    """--provenance: engine.synthesis.provenance's CSV of a path of database frames."""
+    if not args.provenance:
+        return
+    from avatar.outputs import written
+    from engine.synthesis import provenance
+    from engine.synthesis.walk import blend_window
+    from engine.text import printable
+
+    with written(args.provenance) as tmp:
+        n = provenance.write_csv(db, path, blend_window(db, path), tmp)
+    print(f"wrote {printable(args.provenance)}: where each of the {n} frames comes from")
+
+
+def _run_script(args, db) -> int:
+    """--script: engine.synthesis.script (docs/synthesis.md)."""
+    from avatar.outputs import written
+    from engine.synthesis import script
+    from engine.text import printable
+
+    r = script.play_script(db, args.script, seed=args.seed)
+    with written(args.output, check_bvh(r.motion.num_frames)) as tmp:
+        say = save_motion(r.motion, tmp, args.onto)
+    jumps = int((r.path[1:] != r.path[:-1] + 1).sum())
+    fps = db.settings.fps
+    print(
+        f"wrote {printable(args.output)}: {len(r.path)} frames ({len(r.path) / fps:.1f} s) of the script "
+        f"{printable(args.script)}, {jumps} transitions{say}"
+    )
+    _write_provenance(args, db, r.path)
     return 0
 
 
