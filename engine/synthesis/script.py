@@ -12,11 +12,11 @@ then follows j's clip for the blend window and one frame (a bridge's longer wind
 bridge), or to the clip's last frame in the graph when that comes sooner. Each output frame
 shown costs MISMATCH when it does not carry the label wanted then; each transition costs
 JUMP + its distance over the threshold's distance (1 at the threshold). The start frame
-is free, and `seed` adds a small seeded jitter (up to JITTER) to the start and transition costs, so seeds give different motion and
-each seed the same. The cheapest path over the whole timeline wins (Viterbi with
-back-pointers: time x frames memory, refused over MAX_STATES). A cut whose
-blended velocity jump goes over the natural 99th percentile of the clips is banned and the
-program run again (up to REPAIRS times), so cuts stay natural.
+is free, and `seed` adds a small seeded jitter (up to JITTER) to the start and transition
+costs, so seeds give different motion and each seed the same. The cheapest path over the
+whole timeline wins (Viterbi with back-pointers: time x frames memory, refused over
+MAX_STATES). A cut whose blended velocity jump goes over the natural 99th percentile of
+the clips is banned and the program run again (up to REPAIRS times), so cuts stay natural.
 """
 
 from __future__ import annotations
