@@ -234,6 +234,21 @@ class Choice:
     token: Any  # the engine's Choice
 
 
+def label_names(db) -> tuple[str, ...]:
+    """The labels a live request can ask for: those with frames in the graph."""
+    alive = db.graph.alive
+    return tuple(n for k, n in enumerate(db.label_names) if (db.labels[:, k] & alive).any())
+
+
+def frame_at(db, item: PlayItem, index: int) -> int | None:
+    """The database frame a synthesized item shows at `index` (from its segments)."""
+    seg = item.segment_at(index)
+    if seg is None or seg.clip not in db.clip_names:
+        return None
+    c = db.clip_names.index(seg.clip)
+    return int(db.starts[c] + seg.source_frame + index - seg.start)
+
+
 class LiveWalk:
     """Choice mode: a walk that grows as it plays (engine.synthesis.Walker). `choices(k)`
     lists the transitions ahead of its end, `take(choice)` walks on through that one,
@@ -241,12 +256,12 @@ class LiveWalk:
 
     WINDOW_SECONDS = 60.0  # what the player holds; the whole walk is kept for saving
 
-    def __init__(self, db, seed: int) -> None:
+    def __init__(self, db, seed: int, start: int | None = None, position=None, facing: float | None = None) -> None:
         _, synthesis = _modules()
         self.db = db
         self.seed = seed
         self.start = 0  # first frame of the played window
-        self.walker = synthesis.Walker(db, seed=seed)
+        self.walker = synthesis.Walker(db, seed=seed, start=start, position=position, facing=facing)
         pose = self.walker.pose()
         self.frames = [pose.frame]
         self.rotations = [pose.rotations]
@@ -310,3 +325,29 @@ class LiveWalk:
     def take_default(self) -> Choice | None:
         self._extend(int(round(self.db.settings.fps)))
         return None
+
+    def request(self, label: str, shown: int):
+        """An action request (engine.control.planner) from the frame on screen, `shown`
+        (an index into the whole walk): the walk after it is dropped and planned again to
+        the label's nearest run, which it plays before walking on by chance. Returns the
+        plan (its `seconds` until the label shows); engine.control.planner.Unreachable says why not."""
+        from engine.control import planner
+
+        _, synthesis = _modules()
+        shown = max(0, min(int(shown), len(self.frames) - 1))
+        frame = int(self.frames[shown])
+        p = planner.plan(self.db, frame, label)  # (raises before anything changes)
+        del self.frames[shown + 1 :], self.rotations[shown + 1 :], self.roots[shown + 1 :]
+        from engine import quat
+
+        root = np.asarray(self.roots[-1])
+        self.walker = synthesis.Walker(
+            self.db,
+            seed=self.seed + len(self.frames),
+            start=frame,
+            position=root[[0, 2]],
+            facing=float(quat.yaw(np.asarray(self.rotations[-1])[0])),
+        )
+        self.walker.follow(p.path, hold=self.db.label_mask(p.label))
+        self._extend(len(p.path) + int(round(2 * self.db.settings.fps)))
+        return p

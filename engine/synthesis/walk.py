@@ -313,6 +313,8 @@ class Walker:
         start: int | None = None,
         min_dwell: int | None = None,
         blend_time: float | None = None,
+        position: npt.ArrayLike | None = None,
+        facing: float | None = None,
     ):
         self.db = db
         self._T = _tables(db)
@@ -321,12 +323,15 @@ class Walker:
         self._n = _blend_frames(db, blend_time)
         self._dwell = _default_dwell(db, blend_time) if min_dwell is None else int(min_dwell)
         self.frame = _start(self._T, self._rng, start)
-        self.position = self._track.ground[self.frame].copy()
-        self.facing = float(self._track.yaw[self.frame])
+        self.position = self._track.ground[self.frame].copy() if position is None else np.array(position, float)
+        self.facing = float(self._track.yaw[self.frame]) if facing is None else float(facing)
         self._off, self._s = blend.Offset.none(db.rotations.shape[1]), 10**6
         self._since = self._dwell
         self._request: Choice | None = None
         self._request_at = 0
+        self._plan: list[int] | None = None
+        self._plan_at = 0
+        self._hold: np.ndarray | None = None
         self._feet = _feet(db)
         self._last = self.pose()  # the frame shown, and its feet once computed (foot locking)
         self._last_points: np.ndarray | None = None
@@ -346,7 +351,9 @@ class Walker:
         f = self.frame
         u = float(self._rng.random())
         r = self._request
-        if r is not None:
+        if self._plan is not None:
+            g = self._planned(f, u)
+        elif r is not None:
             want = int(r.path[self._request_at]) if self._request_at < len(r.path) else -1
             a, b = self._T.indptr[f], self._T.indptr[f + 1]
             if self._request_at <= r.frames_ahead and want in self._T.targets[a:b]:
@@ -387,6 +394,40 @@ class Walker:
 
     def choices(self, k: int = 5, horizon: float = 2.0, path_time: float = 2.0) -> list[Choice]:
         return choices(self.db, self.frame, k, horizon, path_time, self.position, self.facing)
+
+    @property
+    def dwell_left(self) -> int:
+        """Frames the walk must still follow its clip before it may jump."""
+        return max(0, self._dwell - self._since)
+
+    def follow(self, path: npt.ArrayLike, hold: np.ndarray | None = None) -> None:
+        """Show `path` (database frames, each a successor of the one before, starting after
+        the current frame), then the clip's natural frames while `hold` (F,) bool holds for
+        them (an action's labelled run), then the random walk again. A path that stops
+        fitting is dropped at that frame; this cancels a pending choice."""
+        self._plan = [int(x) for x in np.asarray(path).tolist()]
+        self._plan_at = 0
+        self._hold = hold
+        self._request = None
+
+    @property
+    def following(self) -> bool:
+        return self._plan is not None
+
+    def _planned(self, f: int, u: float) -> int:
+        T = self._T
+        a, b = T.indptr[f], T.indptr[f + 1]
+        plan = self._plan
+        assert plan is not None
+        if self._plan_at < len(plan):
+            want = plan[self._plan_at]
+            if want in T.targets[a:b]:
+                self._plan_at += 1
+                return want
+        elif self._hold is not None and T.natural[a] and self._hold[f] and self._hold[T.targets[a]]:
+            return T.targets[a]
+        self._plan, self._hold = None, None
+        return _next(T, f, u, self._since >= self._dwell)
 
     def request(self, choice: Choice | None) -> None:
         """Follow `choice` (from this walker's choices() at its current frame): the clip to

@@ -1,7 +1,8 @@
 """Synthesis screen: random walks through the database (the seed shown and settable)
 and choice mode after Lee et al. 2002: the top-k upcoming transitions, each with its
 probability and a small top-down preview of its root path, taken with keys 1-9.
-`w` saves the generated motion as BVH."""
+Action requests: F2-F9 ask for the database's labels (the row of keys under the state),
+planned by engine.control.planner from the frame on screen. `w` saves the generated motion as BVH."""
 
 from __future__ import annotations
 
@@ -72,6 +73,7 @@ class SynthesisScreen(Screen):
         Binding("m", "choice_mode", "Choice mode"),
         Binding("w", "save", "Save BVH"),
         *[Binding(str(i), f"pick({i - 1})", f"Take {i}", show=False) for i in range(1, 10)],
+        *[Binding(f"f{i}", f"request({i - 2})", f"Action {i - 1}", show=False) for i in range(2, 10)],
     ]
 
     def __init__(self, view_args: dict, **kwargs) -> None:
@@ -90,6 +92,7 @@ class SynthesisScreen(Screen):
             yield PlayerView(id="synth-view", **self.view_args)
             with Vertical(id="synth-side"):
                 yield Static(id="synth-state", markup=False)
+                yield Static(id="synth-actions", markup=False)
                 for i in range(TOP_K):
                     yield ChoiceRow(i, id=f"choice-{i}")
                 yield Static(id="synth-log", markup=False)
@@ -123,6 +126,58 @@ class SynthesisScreen(Screen):
             t.append(printable(note) + "\n")
         t.append("n walk · e seed · m choices · w save", style="dim")
         self.query_one("#synth-state", Static).update(t)
+        self.query_one("#synth-actions", Static).update(self._actions_text())
+
+    def _actions_text(self) -> Text:
+        """The row of action keys: F2 the first label, F3 the next..."""
+        t = Text()
+        for i, name in enumerate(self.action_labels()):
+            if i:
+                t.append(" · ", style="dim")
+            t.append(f"F{i + 2}", style="bold reverse")
+            t.append(f" {printable(name)}")
+        return t
+
+    def action_labels(self) -> tuple[str, ...]:
+        db = self.database
+        return graph.label_names(db)[:8] if db is not None else ()
+
+    def action_request(self, index: int) -> None:
+        """Ask for the index-th label: planned from the frame on screen, played, then the walk goes on."""
+        names = self.action_labels()
+        db = self.database
+        if db is None or index >= len(names) or self.item is None or self.view.playback is None:
+            return
+        from engine import quat
+        from engine.control.planner import Unreachable
+
+        shown = int(self.view.playback.frame)
+        try:
+            if not self.choice_mode or self.live is None:
+                frame = graph.frame_at(db, self.item, shown)
+                if frame is None:
+                    return
+                m = self.item.motion
+                live = graph.LiveWalk(
+                    db, self.seed, frame, m.root[shown][[0, 2]], float(quat.yaw(m.rotations[shown][0]))
+                )
+                plan = live.request(names[index], 0)
+                self.live, self.choice_mode = live, True
+                self.requested_at = 0
+                self._play(self.live.item())
+                if self.view.playback is not None:
+                    self.view.playback.loop = False
+            else:
+                plan = self.live.request(names[index], self.live.start + shown)
+                self.requested_at = shown + self.live.start
+                self._play_live()
+        except Unreachable as exc:
+            self.show_state(f"{names[index]}: {exc}")
+            return
+        self.transitions.append(f"asked for {printable(plan.label)}")
+        self._log()
+        self._refresh_choices()
+        self.show_state(f"{plan.label} in {plan.seconds:.1f} s")
 
     def show_choices(self) -> None:
         past = None

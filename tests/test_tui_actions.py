@@ -1,0 +1,87 @@
+"""Live action requests on the Synthesis screen (engine.control.planner through tui.graph.LiveWalk):
+a Textual pilot with a real database of the sample's walk, run and jump clips and a ManualClock."""
+
+from __future__ import annotations
+
+import asyncio
+import shutil
+
+import numpy as np
+import pytest
+from conftest import SAMPLE_ARCHIVE
+from pilot_support import until
+
+import engine
+from engine.labels import LabelRange
+from tui import graph
+from tui.app import AvatarApp
+from tui.clock import ManualClock
+from tui.screenshot import screen_text
+from tui.settings_model import defaults, parse_settings
+
+
+@pytest.fixture(scope="module")
+def archive(tmp_path_factory):
+    root = tmp_path_factory.mktemp("actions") / "archive"
+    rows = [
+        p.relative_to(SAMPLE_ARCHIVE)
+        for c in ("walk", "run", "jump")
+        for p in sorted((SAMPLE_ARCHIVE / c).glob("*.bvh"))
+    ]
+    for rel in rows:
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(SAMPLE_ARCHIVE / rel, root / rel)
+    values, _ = parse_settings(defaults())
+    clips = [(rel.stem, engine.load_bvh(root / rel)) for rel in rows]
+    labels = {rel.stem: (LabelRange(0, 10**9, rel.parts[0]),) for rel in rows}
+    db = graph.build(clips, values, lambda f, t="": None, lambda: False, labels)
+    (root / ".avatar").mkdir()
+    graph.save(db, root / ".avatar" / "default.avdb")
+    return root
+
+
+def test_from_a_walk_run_then_jump_are_reached_soon_after_their_keys(archive):
+    clock = ManualClock()
+    fps = 30.0
+
+    async def run():
+        app = AvatarApp(archive, clock=clock, start_daemon=False, renderer="sketch")
+        async with app.run_test(size=(120, 40)) as pilot:
+            assert await until(pilot, seconds=15.0, predicate=lambda: app.session.database is not None)
+            await pilot.press("s")
+            screen = app.screen
+            assert await until(pilot, seconds=15.0, predicate=lambda: screen.item is not None)
+            db = app.session.database
+            names = screen.action_labels()
+            assert names == ("jump", "run", "walk")
+            assert "F2 jump · F3 run · F4 walk" in screen_text(app)
+
+            def shown_labels() -> tuple[str, ...]:
+                f = graph.frame_at(db, screen.item, int(screen.view.playback.frame))
+                return db.frame_labels(f) if f is not None else ()
+
+            async def ask(key: str, label: str) -> float:
+                await pilot.press(key)
+                assert f"{label} in " in screen_text(app)
+                for n in range(int(10 * fps)):
+                    if label in shown_labels():
+                        return n / fps
+                    clock.advance(1 / fps)
+                    await pilot.pause(0.01)
+                raise AssertionError(f"{label} never showed")
+
+            await ask("f4", "walk")  # start from a walk
+            for _ in range(15):
+                clock.advance(1 / fps)
+                await pilot.pause(0.01)
+            assert "walk" in shown_labels()
+            waits = [await ask("f3", "run")]
+            for _ in range(10):
+                clock.advance(1 / fps)
+                await pilot.pause(0.01)
+            waits.append(await ask("f2", "jump"))
+            print(f"key to first frame: run {waits[0]:.2f} s, jump {waits[1]:.2f} s; median {np.median(waits):.2f} s")
+            assert np.median(waits) <= 1.5
+            assert "asked for run" in screen_text(app) and "asked for jump" in screen_text(app)
+
+    asyncio.run(run())
