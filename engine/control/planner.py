@@ -1,11 +1,15 @@
 """Action requests: the way from the frame playing now to the nearest frames of a label.
 
-`plan(db, frame, label)` searches the graph (Dijkstra) from `frame` for the cheapest way to a
-frame that carries `label` and starts a run of it at least MIN_RUN seconds long. A step to
+`plan(db, frame, label)` searches the graph (A*) from `frame` for the cheapest way to a
+frame that carries `label` and starts a run of it at least MIN_RUN seconds long. Its
+heuristic is each frame's cost to the label over the whole graph, found once per database
+and label (a Dijkstra from the label's frames on the reversed graph) and kept; it ignores
+the blend windows, so it never overestimates. A step to
 the natural successor costs its time; a transition costs its time, JUMP_SECONDS and its
 distance over the threshold's (1 at the threshold) x DISTANCE_SECONDS, and is followed by
 the blend window before the next (as synthesis's walks are). The search is bounded by the
-horizon (seconds of motion ahead) and by MAX_EXPANSIONS, never by the size of the graph, so
+horizon (seconds of motion ahead), by MAX_EXPANSIONS and by MAX_BRANCH jumps per frame (the
+cheapest), never by the size of the graph, so
 a decision costs the same at 1,000 or 100,000 frames.
 
 A label that cannot be reached says why: not in the database, no frame of it in the graph,
@@ -24,11 +28,12 @@ from engine.errors import AvatarError
 from engine.graph.database import Database
 from engine.synthesis import walk
 
-HORIZON = 4.0  # seconds
+HORIZON = 3.0  # seconds
 MIN_RUN = 0.3  # seconds of the label a target frame must start
-JUMP_SECONDS = 0.1
-DISTANCE_SECONDS = 0.2
-MAX_EXPANSIONS = 4000
+JUMP_SECONDS = 0.05
+DISTANCE_SECONDS = 0.1
+MAX_EXPANSIONS = 2500
+MAX_BRANCH = 8  # jumps considered per frame: its cheapest
 
 
 class Unreachable(AvatarError, ValueError):
@@ -68,13 +73,29 @@ class _Index:
             at = order[np.searchsorted(ref[order], key)]
             d[jump] = g.dist[at]
         cost[jump] = JUMP_SECONDS + DISTANCE_SECONDS * d[jump] / max(dmax, 1e-12)
-        self.cost = cost.tolist()
         self.dt = db.frame_time
         self.dwell = walk._blend_frames(db) + 1
         br = db.bridge_set
-        self.long = [(int(a), int(b)) in br for a, b in zip(rows.tolist(), g.targets.tolist(), strict=True)]
         self.bridge_dwell = walk.bridge_frames(db) + 1
+        # per frame: (target, added cost, frames to follow the clip after it or -1 for the natural successor)
+        wait = np.full(len(g.targets), self.dwell - 1, np.int64)
+        if br:
+            long = np.array([(int(a), int(b)) in br for a, b in zip(rows.tolist(), g.targets.tolist(), strict=True)])
+            wait[long] = self.bridge_dwell - 1
+        wait[g.natural] = -1
+        step = (self.dt + cost).tolist()
+        tg, wt = g.targets.tolist(), wait.tolist()
+        ip = g.indptr.tolist()
+        # the natural successor first, then the cheapest MAX_BRANCH jumps (rows keep that order)
+        k = MAX_BRANCH + 1
+        self.edges = [
+            list(zip(tg[a : min(b, a + k)], step[a : min(b, a + k)], wt[a : min(b, a + k)], strict=True))
+            for a, b in zip(ip[:-1], ip[1:], strict=True)
+        ]
         self.targets_of: dict[str, list[bool]] = {}
+        self.fields: dict[str, np.ndarray] = {}
+        self.F = db.num_frames
+        self.rows, self.cols, self.weights = rows, g.targets, np.maximum(self.dt + cost, 1e-9)
         self.db = db
 
     def goal(self, label: str) -> list[bool]:
@@ -93,6 +114,24 @@ class _Index:
             hit = (run[: db.num_frames] >= need).tolist()
             self.targets_of[label] = hit
         return hit
+
+    def field(self, label: str) -> np.ndarray:
+        """(F,) the cost from each frame to the nearest goal frame of `label` over the whole graph
+        (a Dijkstra from the goals on the reversed graph, once per database and label): the
+        search's heuristic."""
+        h = self.fields.get(label)
+        if h is None:
+            from scipy.sparse import csr_matrix
+            from scipy.sparse.csgraph import dijkstra
+
+            goals = np.flatnonzero(self.goal(label))
+            if not len(goals):
+                h = np.full(self.F, np.inf)
+            else:
+                G = csr_matrix((self.weights, (self.rows, self.cols)), shape=(self.F, self.F))
+                h = dijkstra(G.T.tocsr(), indices=goals, min_only=True)
+            self.fields[label] = h
+        return h
 
 
 def _index(db: Database) -> _Index:
@@ -122,33 +161,42 @@ def plan(db: Database, frame: int, label: str, horizon: float = HORIZON, dwell_l
     if goal[frame]:
         return Plan(n, frame, np.zeros(0, np.int64), 0.0, 0.0)
     H = int(round(horizon / ix.dt))
-    indptr, targets, natural, cost, long = ix.indptr, ix.targets, ix.natural, ix.cost, ix.long
-    # state: (cost, frames ahead, frame, frames before a jump is allowed); parents by (frame, ahead)
-    heap = [(0.0, 0, frame, dwell_left)]
+    h = ix.field(n)
+    if not np.isfinite(h[frame]):
+        raise Unreachable(f"{n} cannot be reached from here: no way through the graph leads to a run of it")
+    if h[frame] > horizon + 0.5:
+        raise Unreachable(f"{n} is {h[frame]:.1f} s away from here through the graph, beyond the {horizon:g} s horizon")
+    hl = h.tolist() if len(h) <= 20_000 else None
+    edges = ix.edges
+    # A*: cost so far + the whole graph's cost-to-go (it ignores the blend windows: a lower bound)
+    heap = [(float(h[frame]), 0.0, 0, frame, dwell_left)]
     parent: dict[tuple[int, int], tuple[int, int]] = {}
     best: dict[int, float] = {frame: 0.0}
     expansions = 0
+    push, pop = heapq.heappush, heapq.heappop
     while heap and expansions < MAX_EXPANSIONS:
-        c, t, f, wait = heapq.heappop(heap)
-        if c > best.get(f, np.inf) + 1e-12:
+        _, c, t, f, wait = pop(heap)
+        if c > best[f] + 1e-12:
             continue
         expansions += 1
         if goal[f] and t > 0:
             return _plan(n, frame, f, t, c, parent, ix.dt)
         if t >= H:
             continue
-        for e in range(indptr[f], indptr[f + 1]):
-            g = targets[e]
-            if natural[e]:
-                nc, nw = c + ix.dt, max(wait - 1, 0)
-            elif wait > 0 and natural[indptr[f]]:
-                continue  # following the clip through a blend
+        out = edges[f]
+        through = wait > 0 and out[0][2] < 0  # following the clip through a blend
+        for g, step, w in out:
+            if w < 0:
+                nw = wait - 1 if wait > 0 else 0
+            elif through:
+                continue
             else:
-                nc, nw = c + ix.dt + cost[e], (ix.bridge_dwell if long[e] else ix.dwell) - 1
-            if nc < best.get(g, np.inf) - 1e-12:
+                nw = w
+            nc = c + step
+            if nc < best.get(g, 1e300) - 1e-12:
                 best[g] = nc
                 parent[(g, t + 1)] = (f, t)
-                heapq.heappush(heap, (nc, t + 1, g, nw))
+                push(heap, (nc + (hl[g] if hl is not None else float(h[g])), nc, t + 1, g, nw))
     why = "within the search's budget" if expansions >= MAX_EXPANSIONS else f"within {horizon:g} s"
     raise Unreachable(f"{n} cannot be reached from here {why}: no transition leads to it in time")
 

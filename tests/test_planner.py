@@ -1,0 +1,54 @@
+"""engine.control.planner: the way from a frame to the nearest run of a label."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import engine
+from engine.control import planner
+from engine.graph import database
+from engine.synthesis import bridges, walk
+from tests.conftest import SAMPLE_ARCHIVE
+
+
+@pytest.fixture(scope="module")
+def db():
+    files = [p for c in ("walk", "run", "jump") for p in sorted((SAMPLE_ARCHIVE / c).glob("*.bvh"))]
+    return bridges.connect(database.create_database([(f"{p.parent.name}/{p.name}", engine.load_bvh(p)) for p in files]))
+
+
+def test_a_plan_is_a_walk_of_the_graph_that_ends_on_a_run_of_the_label(db):
+    g = db.graph
+    fps = db.settings.fps
+    rng = np.random.default_rng(0)
+    starts = rng.choice(np.flatnonzero(db.label_mask("walk") & g.alive), 25)
+    need = int(round(planner.MIN_RUN * fps))
+    for label in ("run", "jump"):
+        mask = db.label_mask(label)
+        for f in starts.tolist():
+            p = planner.plan(db, f, label)
+            prev = f
+            for x in p.path.tolist():
+                assert x in g.targets[g.indptr[prev] : g.indptr[prev + 1]]
+                prev = x
+            end = int(p.path[-1])
+            assert mask[end : end + need].all()
+            assert p.seconds == pytest.approx(len(p.path) / fps) and p.seconds <= planner.HORIZON
+            # a Walker told to follow it shows exactly that path, then holds the label
+            w = walk.Walker(db, seed=3, start=f)
+            w.follow(p.path, hold=mask)
+            shown = [w.step().frame for _ in range(len(p.path) + need)]
+            assert shown[: len(p.path)] == p.path.tolist() and mask[shown[len(p.path) - 1 :]].all()
+
+
+def test_an_action_that_cannot_be_reached_says_why(db):
+    f = int(np.flatnonzero(db.label_mask("walk") & db.graph.alive)[0])
+    with pytest.raises(planner.Unreachable, match="no 'swim' in this database; its labels: jump, run, walk"):
+        planner.plan(db, f, "swim")
+    with pytest.raises(
+        planner.Unreachable, match=r"run is \d+\.\d s away from here through the graph, beyond the 0.05 s"
+    ):
+        far = [x for x in range(db.num_frames) if db.graph.alive[x] and planner._index(db).field("run")[x] > 0.3]
+        planner.plan(db, far[0], "run", horizon=0.05)
+    assert planner.plan(db, int(np.flatnonzero(planner._index(db).goal("run"))[0]), "run").path.size == 0
