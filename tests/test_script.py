@@ -134,3 +134,20 @@ def test_bridged_databases_play_scripts_through_their_bridges(archive_db):
     db = avdb.load_database(path)
     assert bridges.connect(db).bridge_set == db.bridge_set  # db create already connected it
     assert isinstance(database.label_summary(db), dict)
+
+
+def test_a_script_with_steering_plays_its_labels_where_it_is_steered(archive_db, capsys):
+    root, path = archive_db
+    db = avdb.load_database(path)
+    text = "walk 3, run 2, walk 2"
+    want, names = script.timeline(db, script.parse_script(text))
+    out, csv = root / "st.bvh", root / "st.csv"
+    args = synth_args(path, out, csv, text, 0) + ["--steer", "0:0,3:90"]
+    assert main(args) == 0
+    said = capsys.readouterr().out
+    held = [float(x.split("heading ")[1].split(" deg")[0]) for x in said.splitlines() if x.startswith("hold 90")]
+    assert held and abs(held[0] - 90) < 15
+    rows = provenance.read_csv(csv)
+    assert len(rows) == len(want) == engine.load_bvh(out).num_frames
+    outside = [r for r in rows if not r["blend"]]
+    assert np.mean([names[want[r["frame"]]] in r["labels"] for r in outside]) >= 0.9

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
+
 from avatar.options import checked, value
 from engine import validate
 
@@ -127,8 +129,9 @@ def run(args) -> int:
     return 0
 
 
-def _write_provenance(args, db, path) -> None:
-    """--provenance: engine.synthesis.provenance's CSV of a path of database frames."""
+def _write_provenance(args, db, path, cuts=None) -> None:
+    """--provenance: engine.synthesis.provenance's CSV of a path of database frames (cuts:
+    the output frames a transition lands on, when the path does not show them: a steered run's)."""
     if not args.provenance:
         return
     from avatar.outputs import written
@@ -136,8 +139,9 @@ def _write_provenance(args, db, path) -> None:
     from engine.synthesis.walk import blend_window
     from engine.text import printable
 
+    window = blend_window(db, path, cuts)
     with written(args.provenance) as tmp:
-        n = provenance.write_csv(db, path, blend_window(db, path), tmp)
+        n = provenance.write_csv(db, path, window, tmp)
     print(f"wrote {printable(args.provenance)}: where each of the {n} frames comes from")
 
 
@@ -178,10 +182,18 @@ def _run_steering(args, db) -> int:
             ) from None
         if follow.length <= 0:
             raise UsageError(f"--follow {args.follow}: a path needs at least two different points to walk along")
-    run, lines = scripted_run(db, steer=args.steer, follow=follow, frames=args.frames, seed=args.seed, speed=args.speed)
+    run, lines = scripted_run(
+        db, steer=args.steer, follow=follow, frames=args.frames, seed=args.seed, speed=args.speed, script=args.script
+    )
     with written(args.output, check_bvh(run.motion.num_frames)) as tmp:
         say = save_motion(run.motion, tmp, args.onto)
     for line in lines:
         print(printable(line))
     print(f"wrote {printable(args.output)}: {run.motion.num_frames} frames, {run.jumps} transitions{say}")
+    if args.provenance:
+        from engine.control.matching import matching_database_for
+        from engine.control.runs import matching_db_frames
+
+        path = matching_db_frames(db, matching_database_for(db))[run.frames]
+        _write_provenance(args, db, path, cuts=np.flatnonzero(run.frames[1:] != run.frames[:-1] + 1) + 1)
     return 0

@@ -50,7 +50,7 @@ from .goal import (
     start_frame_for,
     steering_query,
 )
-from .matching import MatchingDatabase, frame_cost, matching_search, rotate_ground, wrap_angle
+from .matching import MatchingDatabase, SearchResult, frame_cost, matching_search, rotate_ground, wrap_angle
 from .paths import Path, path_project_near
 
 
@@ -80,6 +80,19 @@ def blend_track(db: MatchingDatabase) -> blend.RootTrack:
     return blend.RootTrack(
         db.heading, db.ground, db.hips_height, db.hips_relative, np.zeros((db.num_frames, 2)), zeros, first
     )
+
+
+#: what playing on costs, in the search's units, when the next frame is not of the action asked for
+WANT_COST = 1e3
+
+
+def _search_rows(db: MatchingDatabase, rows: np.ndarray, query: np.ndarray, current: int, ignore: int) -> SearchResult:
+    """matching_search among `rows` only (a full numpy scan: an action's frames)."""
+    d = ((db.features[rows] - np.asarray(query, dtype=np.float32)) ** 2).sum(axis=1)
+    near = (db.clip_of[rows] == db.clip_of[current]) & (np.abs(rows - current) < ignore)
+    d = np.where(near, np.inf, d) if not near.all() else d
+    n = int(np.argmin(d))
+    return SearchResult(int(rows[n]), float(d[n]))
 
 
 class SteeringController:
@@ -139,6 +152,22 @@ class SteeringController:
         self._shown_frame = self.frame
         self._corrected = False
         self._last_pose: tuple[np.ndarray, np.ndarray] | None = None
+        self.wanted: np.ndarray | None = None  # (N,) bool: frames of the action asked for (want)
+        self._wanted_rows: np.ndarray | None = None
+
+    def want(self, frames: np.ndarray | None) -> None:
+        """Prefer the frames where `frames` (N,) bool holds (an action's label, where and what
+        combined): searches land only on them and leaving them costs WANT_COST; None: any."""
+        if frames is None or (self.wanted is not None and frames is self.wanted):
+            self.wanted = frames
+            if frames is None:
+                self._wanted_rows = None
+            return
+        self.wanted = np.asarray(frames, bool)
+        rows = self.db.tree_rows[self.wanted[self.db.tree_rows]]
+        self._wanted_rows = rows if len(rows) else None
+        if not self.wanted[self.frame]:
+            self.force_search = True
 
     # ---- goals ------------------------------------------------------------------
     def steer(self, heading: float | None = None, speed: float | None = None) -> None:
@@ -177,8 +206,13 @@ class SteeringController:
             self.frames_since_search = 0
             self.force_search = False
             query = self.query()
-            best = matching_search(db, query, current=self.frame, ignore_surrounding=s.ignore_surrounding)
+            if self._wanted_rows is not None:
+                best = _search_rows(db, self._wanted_rows, query, self.frame, s.ignore_surrounding)
+            else:
+                best = matching_search(db, query, current=self.frame, ignore_surrounding=s.ignore_surrounding)
             carry_on = np.inf if at_end else frame_cost(db, nxt, query)
+            if self.wanted is not None and not at_end and not self.wanted[nxt]:
+                carry_on += WANT_COST
             if best.cost + s.transition_cost < carry_on:
                 # at a clip's end nothing follows: blend from the frame shown now
                 self._transition(src=self.frame if at_end else nxt, dst=best.frame)

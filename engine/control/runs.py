@@ -59,6 +59,46 @@ def parse_steer_schedule(text: str) -> list[tuple[float, float]]:
     return sorted(out)
 
 
+def matching_db_frames(db: Database, mdb: MatchingDatabase) -> np.ndarray:
+    """(N,) the motion database frame of each frame of its MatchingDatabase (a mirrored clip's
+    frames map to the frames they mirror)."""
+    out = np.zeros(mdb.num_frames, np.int64)
+    starts = {str(n): int(db.starts[c]) for c, n in enumerate(db.clip_names)}
+    for r, name in enumerate(mdb.clip_names):
+        base = name.removesuffix(" (mirrored)") if mdb.mirrored[r] else name
+        a, b = int(mdb.range_starts[r]), int(mdb.range_stops[r])
+        out[a:b] = starts[base] + np.arange(b - a)
+    return out
+
+
+def _wants(db: Database, mdb: MatchingDatabase, script: str) -> Callable[[int, SteeringController], None]:
+    """An on_frame hook that asks the controller for the label a script wants at each frame."""
+    from engine.synthesis.script import parse_script, timeline
+
+    want, names = timeline(db, parse_script(script))
+    to_db = matching_db_frames(db, mdb)
+    masks = [db.label_mask(n)[to_db] for n in names]
+
+    def on_frame(i: int, c: SteeringController) -> None:
+        c.want(masks[int(want[min(i, len(want) - 1)])])
+
+    return on_frame
+
+
+_Hook = Callable[[int, SteeringController], None]
+
+
+def _both(a: _Hook | None, b: _Hook | None) -> _Hook | None:
+    if a is None or b is None:
+        return a or b
+
+    def both(i: int, c: SteeringController) -> None:
+        a(i, c)
+        b(i, c)
+
+    return both
+
+
 def _record(
     ctrl: SteeringController, frames: int, on_frame: Callable[[int, SteeringController], None] | None = None
 ) -> SteeringRun:
@@ -92,8 +132,10 @@ def steer_run(
     speed: float = 1.2,
     seed: int = 0,
     settings: ControllerSettings | None = None,
+    also: Callable[[int, SteeringController], None] | None = None,
 ) -> SteeringRun:
-    """Play `frames` frames holding each (time s, heading rad) of `schedule` from its time on."""
+    """Play `frames` frames holding each (time s, heading rad) of `schedule` from its time on
+    (`also`: called before each frame as well, e.g. a script's wishes)."""
     first = schedule[0][1] if schedule and schedule[0][0] <= 0.0 else 0.0
     ctrl = SteeringController(db, settings, heading=first, speed=speed, seed=seed)
     times = [t for t, _ in schedule]
@@ -104,7 +146,7 @@ def steer_run(
         if k >= 0 and abs(wrap_angle(schedule[k][1] - c.desired_heading)) > 1e-9:
             c.steer(heading=schedule[k][1])
 
-    return _record(ctrl, frames, on_frame)
+    return _record(ctrl, frames, _both(on_frame, also))
 
 
 def follow_run(
@@ -115,13 +157,14 @@ def follow_run(
     speed: float = 1.2,
     seed: int = 0,
     settings: ControllerSettings | None = None,
+    also: Callable[[int, SteeringController], None] | None = None,
 ) -> SteeringRun:
     """Play `frames` frames walking `path` from its first point, facing along it."""
     start = path.points[0]
     heading = float(path_heading_at(path, 0.0))
     ctrl = SteeringController(db, settings, position=start, heading=heading, speed=speed, seed=seed)
     ctrl.follow(path)
-    return _record(ctrl, frames)
+    return _record(ctrl, frames, also)
 
 
 def scripted_run(
@@ -132,10 +175,13 @@ def scripted_run(
     frames: int,
     seed: int = 0,
     speed: float = 1.2,
+    script: str | None = None,
 ) -> tuple[SteeringRun, list[str]]:
     """What `avatar synth DB --steer ... | --follow PATH.json` runs: `source` is a motion
     database (engine.graph.database.Database), a MatchingDatabase or [(name, Motion)]; `follow` a
-    Path, a list of [x, z] points or a JSON file name. Returns the run and report lines."""
+    Path, a list of [x, z] points or a JSON file name. Returns the run and report lines.
+    script (a Database source only): the labels wanted over time (engine.synthesis.script's
+    syntax); the run lasts the script's length and searches land on the label wanted."""
     from .matching import matching_database_for
     from .paths import load_path, path_deviation, path_from_points
 
@@ -144,11 +190,17 @@ def scripted_run(
     if frames < 1:
         raise ValueError("frames must be at least 1")
     db = matching_database_for(source)
+    also = None
+    if script is not None:
+        from engine.synthesis.script import parse_script, timeline
+
+        frames = len(timeline(source, parse_script(script))[0])  # type: ignore[arg-type]
+        also = _wants(source, db, script)  # type: ignore[arg-type]
     check_output_frames(frames, db.rotations.shape[1])
     lines = [f"steering database: {db.num_frames} frames, {len(db.range_starts)} clips (with mirrors), {db.fps:g} fps"]
     if steer is not None:
         schedule = parse_steer_schedule(steer)
-        run = steer_run(db, schedule, frames, speed=speed, seed=seed)
+        run = steer_run(db, schedule, frames, speed=speed, seed=seed, also=also)
         from .matching import MatchingJoints, facing_heading
 
         measured = facing_heading(run.motion.positions(), MatchingJoints.of(run.motion.names))  # of the output itself
@@ -165,7 +217,7 @@ def scripted_run(
             path = load_path(path)
         elif not isinstance(path, Path):
             path = path_from_points(path)
-        run = follow_run(db, path, frames, speed=speed, seed=seed)
+        run = follow_run(db, path, frames, speed=speed, seed=seed, also=also)
         prog = run.path_progress
         assert prog is not None  # follow_run records it
         done = np.flatnonzero(np.nan_to_num(prog) >= path.length - 0.05)
@@ -179,4 +231,4 @@ def scripted_run(
     return run, lines
 
 
-__all__ = ["SteeringRun", "parse_steer_schedule", "steer_run", "follow_run", "scripted_run"]
+__all__ = ["SteeringRun", "parse_steer_schedule", "steer_run", "follow_run", "scripted_run", "matching_db_frames"]

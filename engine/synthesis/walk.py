@@ -42,13 +42,15 @@ def bridge_frames(db: Database) -> int:
     return max(0, int(round(db.settings.bridge_blend_time * db.settings.fps)))
 
 
-def blend_window(db: Database, path: np.ndarray) -> np.ndarray:
+def blend_window(db: Database, path: np.ndarray, cuts: np.ndarray | None = None) -> np.ndarray:
     """(n,) bool: output frames of a path inside a transition's blend window (the jump's
-    target and the frames after it while the blend fades; a bridge's window is longer)."""
+    target and the frames after it while the blend fades; a bridge's window is longer).
+    cuts: the output frames transitions land on (default: where the path is not consecutive)."""
     path = np.asarray(path, dtype=np.int64)
     out = np.zeros(len(path), bool)
     n, nb, br = _blend_frames(db), bridge_frames(db), db.bridge_set
-    for t in np.flatnonzero(path[1:] != path[:-1] + 1) + 1:
+    at = np.flatnonzero(path[1:] != path[:-1] + 1) + 1 if cuts is None else np.asarray(cuts, np.int64)
+    for t in at:
         out[t : t + max(1, nb if (int(path[t - 1]), int(path[t])) in br else n)] = True
     return out
 
