@@ -85,3 +85,41 @@ def test_from_a_walk_run_then_jump_are_reached_soon_after_their_keys(archive):
             assert "asked for run" in screen_text(app) and "asked for jump" in screen_text(app)
 
     asyncio.run(run())
+
+
+def test_the_steering_screen_plays_an_action_asked_for_and_steers_on(archive):
+    from engine.graph.avdb import load_database
+
+    clock = ManualClock()
+    database = load_database(archive / ".avatar" / "default.avdb")
+
+    async def run():
+        app = AvatarApp(archive, start_daemon=False, default_database=False, renderer="sketch", clock=clock)
+        async with app.run_test(size=(130, 40)) as pilot:
+            app.session.database = database
+            await pilot.press("g")
+            screen = app.screen
+            assert await until(pilot, lambda: screen.controller is not None)
+
+            def play(frames):
+                for _ in range(frames):
+                    clock.advance(1 / 30)
+                    screen.tick()
+
+            play(30)
+            await pilot.pause(0.05)
+            assert "F2 jump · F3 run · F4 walk" in screen_text(app)
+            heading = screen.controller.desired_heading
+            await pilot.press("f3")
+            assert screen.asked is not None and "run: on its way" in screen.note
+            waited = 0
+            while screen.asked is not None and not screen.asked[2] and waited < 90:
+                play(1)
+                waited += 1
+            assert screen.asked is not None and screen.asked[2] == 1, screen.note  # run is playing
+            assert waited / 30 <= 1.5 and screen.note == "run now"
+            play(60)
+            assert screen.asked is None and screen.note == "run done: steering" and screen.controller.wanted is None
+            assert screen.controller.desired_heading == heading  # steering was never dropped
+
+    asyncio.run(run())

@@ -64,6 +64,9 @@ MAX_FRAMES_PER_TICK = 8
 TRAIL = 600
 
 
+ACTION_SECONDS = 1.5  # how long an action asked for plays before steering takes any frames again
+
+
 class SteeringScreen(PathLaying, Screen):
     DEFAULT_CSS = """
     #steer-side { width: 46; padding: 0 1; border-left: solid $panel; }
@@ -85,6 +88,7 @@ class SteeringScreen(PathLaying, Screen):
         Binding("plus,equals_sign", "zoom(0.8)", "Map zoom in", show=False),
         Binding("minus", "zoom(1.25)", "Map zoom out", show=False),
         Binding("escape", "leave_path_mode", "Steer mode", show=False),
+        *[Binding(f"f{i}", f"request({i - 2})", f"Action {i - 1}", show=False) for i in range(2, 10)],
     ]
 
     def __init__(self, view_args: dict, **kwargs) -> None:
@@ -110,6 +114,7 @@ class SteeringScreen(PathLaying, Screen):
         self.camera = Camera()
         self._building = False
         self._failed = None
+        self.asked: tuple[str, np.ndarray, int] | None = None  # (label, frames, frames played of it): a request
 
     def compose(self) -> ComposeResult:
         yield Header()
@@ -199,6 +204,7 @@ class SteeringScreen(PathLaying, Screen):
             self.frames_played += 1
             self.trail.append(self.controller.position.copy())
             self._check_answer()
+            self._check_action()
         if len(self.trail) > TRAIL:
             del self.trail[: len(self.trail) - TRAIL]
         if self.following is not None and self.controller.path_done:
@@ -208,6 +214,46 @@ class SteeringScreen(PathLaying, Screen):
         self.show_pose(*pose)
         self.show_map()
         self.show_state()
+
+    # ---- action requests (the database's labels, F2-F9) --------------------------------
+    def action_labels(self) -> tuple[str, ...]:
+        from .. import graph
+
+        return graph.label_names(self.source)[:8] if self.source is not None else ()
+
+    def action_request(self, index: int) -> None:
+        """Ask for a label: the controller searches only its frames (still steered) until it
+        plays them, then steers as before when the labelled run ends."""
+        from engine.control.runs import matching_db_frames
+
+        names = self.action_labels()
+        c, db = self.controller, self.source
+        if c is None or db is None or self.matching is None or index >= len(names):
+            return
+        mask = db.label_mask(names[index])[matching_db_frames(db, self.matching)]
+        if not (mask & self.matching.searchable).any():
+            self.note = f"{names[index]}: no frame of it can be steered to (its clips are too short)"
+        else:
+            c.want(mask)
+            self.asked = (names[index], mask, 0)
+            self.note = f"{names[index]}: on its way"
+        self.show_state()
+
+    def _check_action(self) -> None:
+        """An action plays for ACTION_SECONDS of its frames (or until its clip leaves them),
+        then the controller steers with any frames again."""
+        if self.asked is None or self.controller is None:
+            return
+        label, mask, played = self.asked
+        here = bool(mask[self.controller.frame])
+        if here:
+            self.asked = (label, mask, played + 1)
+            if not played:
+                self.note = f"{label} now"
+        if (played and not here) or played + 1 >= ACTION_SECONDS * self.matching.fps:  # type: ignore[union-attr]
+            self.controller.want(None)
+            self.asked = None
+            self.note = f"{label} done: steering"
 
     def _check_answer(self) -> None:
         """How long after a key the actual heading had turned 5 degrees towards the goal."""
@@ -297,6 +343,10 @@ class SteeringScreen(PathLaying, Screen):
             t.append("arrows move · Enter/click drop · Backspace undo · f walk · c clear · Esc steer", style="dim")
         else:
             t.append("←/→ turn · ↑/↓ faster/slower · space stop · m path mode", style="dim")
+        for i, name in enumerate(self.action_labels()):
+            t.append("\n" if i == 0 else " · ", style="dim")
+            t.append(f"F{i + 2}", style="bold reverse")
+            t.append(f" {printable(name)}")
         self.query_one("#steer-state", Static).update(t)
 
     # ---- steer mode ---------------------------------------------------------------------
