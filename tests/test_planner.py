@@ -52,3 +52,28 @@ def test_an_action_that_cannot_be_reached_says_why(db):
         far = [x for x in range(db.num_frames) if db.graph.alive[x] and planner._index(db).field("run")[x] > 0.3]
         planner.plan(db, far[0], "run", horizon=0.05)
     assert planner.plan(db, int(np.flatnonzero(planner._index(db).goal("run"))[0]), "run").path.size == 0
+
+
+def distinct_groups(db, seconds: float, distinct: bool) -> list[int]:
+    """Every 0.5 s of a walk: how many different (labels, root direction) groups the 4 choices shown cover."""
+    w = walk.Walker(db, seed=5)
+    out = []
+    for _ in range(int(seconds * 2)):
+        cs = w.choices(4, distinct=distinct)
+        groups = set()
+        for c in cs:
+            path = np.concatenate(([c.source], c.path))
+            ground = np.concatenate(([w.position], c.root_path[:, [0, 2]]))
+            groups.add(walk.choice_group(db, path, ground, w.facing))
+        out.append(len(groups))
+        for _ in range(15):
+            w.step()
+    return out
+
+
+def test_distinct_choices_offer_the_best_of_each_group_first(db):
+    today = distinct_groups(db, 20, False)
+    distinct = distinct_groups(db, 20, True)
+    assert np.mean(distinct) > np.mean(today)
+    assert all(d >= t for d, t in zip(distinct, today, strict=True))
+    assert walk.DIRECTIONS == ("ahead", "left", "back", "right")

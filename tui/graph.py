@@ -232,6 +232,7 @@ class Choice:
     root_path: np.ndarray  # (N, 2) top-down (right, forward) from the avatar at the walk's end
     frames_ahead: int
     token: Any  # the engine's Choice
+    leads_to: str = ""  # what it leads to: the target's labels and where the root goes (Lee's higher layer)
 
 
 def label_names(db) -> tuple[str, ...]:
@@ -307,13 +308,22 @@ class LiveWalk:
         return self._local(np.asarray(self.roots[-n:])[:, [0, 2]])
 
     def choices(self, k: int) -> list[Choice]:
+        _, synthesis = _modules()
         out = []
-        for c in self.walker.choices(k):
+        for c in self.walker.choices(k, distinct=True):
             clip, f = _where(self.db, int(c.target))
             path = np.concatenate([np.asarray(self.roots[-1])[None, [0, 2]], np.asarray(c.root_path)[:, [0, 2]]])
+            labels, where = synthesis.choice_group(self.db, c.path, path, self.walker.facing)
             out.append(
                 Choice(
-                    float(c.probability), float(c.reach_probability), clip, f, self._local(path), int(c.frames_ahead), c
+                    float(c.probability),
+                    float(c.reach_probability),
+                    clip,
+                    f,
+                    self._local(path),
+                    int(c.frames_ahead),
+                    c,
+                    f"{labels.replace(';', ' ')} {where}".strip(),
                 )
             )
         return out

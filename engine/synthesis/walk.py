@@ -236,10 +236,13 @@ def choices(
     path_time: float = 2.0,
     position: npt.ArrayLike | None = None,
     facing: float | None = None,
+    distinct: bool = False,
 ) -> list[Choice]:
     """The k best jumps (by weight) reachable within `horizon` seconds from `frame`, at most
     one per target clip and half second, each with the root path it would take over the
-    following `path_time` seconds. position/facing: the output's now (default: the db's)."""
+    following `path_time` seconds. position/facing: the output's now (default: the db's).
+    distinct (Lee et al.'s higher layer): group the jumps by what they lead to (choice_group:
+    the target's labels and where the root goes) and offer the best of each group first."""
     T = _tables(db)
     g = T.graph
     fps = db.settings.fps
@@ -255,18 +258,31 @@ def choices(
         nat_p = T.cum[lo] if hi > lo and T.natural[lo] else 0.0
         stay *= nat_p
     cands.sort(key=lambda c: (-c[0], c[1]))
-    seen, out = set(), []
+    seen, picked = set(), []
     track = _track(db)
     clip = db.clip_of_frame
     bucket = max(1, int(round(fps / 2)))
     m = int(round(path_time * fps))
-    for w, n, a, b, p, rp in cands:
-        key = (int(clip[b]), int(b) // bucket)
+    for cand in cands:
+        key = (int(clip[cand[3]]), int(cand[3]) // bucket)
         if key in seen:
             continue
         seen.add(key)
-        tail = _natural_chain(T, b, m)
-        path = np.asarray(chain[: n + 1] + tail, dtype=np.int64)
+        tail = _natural_chain(T, cand[3], m)
+        picked.append((cand, np.asarray(chain[: cand[1] + 1] + tail, dtype=np.int64)))
+        if not distinct and len(picked) >= k:
+            break
+    if distinct:
+        groups: dict[tuple, list] = {}
+        for cand, path in picked:
+            P, _ = blend.root_path(track, path, position, facing)
+            groups.setdefault(choice_group(db, path, P, facing), []).append((cand, path))
+        order = sorted(groups.values(), key=lambda grp: (-grp[0][0][0], grp[0][0][1]))
+        firsts = [grp[0] for grp in order]
+        rest = sorted((x for grp in order for x in grp[1:]), key=lambda x: (-x[0][0], x[0][1]))
+        picked = firsts + rest
+    out = []
+    for (w, n, a, b, p, rp), path in picked[:k]:
         rot, root = blend.render(db.rotations, track, path, _blend_frames(db), position, facing, _feet(db))
         Y = quat.yaw(rot[:, 0])
         d = float(-db.sigma * np.log(max(w, 1e-300)))
@@ -284,9 +300,27 @@ def choices(
                 Y[1:],
             )
         )
-        if len(out) >= k:
-            break
     return out
+
+
+#: where a choice's root goes, by the end of its path: ahead, left, right, back (or staying)
+DIRECTIONS = ("ahead", "left", "back", "right")
+STAY_METRES = 0.3
+
+
+def choice_group(db: Database, path: np.ndarray, ground: np.ndarray, facing: float | None) -> tuple[str, str]:
+    """What a choice leads to: the labels of the frame it jumps to (';'-joined) and where the
+    root goes over its path (DIRECTIONS, or 'stays' within STAY_METRES)."""
+    labels = ";".join(db.frame_labels(int(path[-1])) if len(path) else ())
+    d = np.asarray(ground[-1], float) - np.asarray(ground[0], float)
+    if float(np.hypot(*d)) < STAY_METRES:
+        return labels, "stays"
+    yaw = float(_track(db).yaw[int(path[0])]) if facing is None else float(facing)
+    # (x, z) into the facing frame: forward is (sin yaw, cos yaw)
+    fwd = d[0] * np.sin(yaw) + d[1] * np.cos(yaw)
+    left = d[0] * np.cos(yaw) - d[1] * np.sin(yaw)
+    sector = int(np.round(np.arctan2(left, fwd) / (np.pi / 2))) % 4
+    return labels, DIRECTIONS[sector]
 
 
 # ---- a live walker ------------------------------------------------------------------------
@@ -394,8 +428,8 @@ class Walker:
         self._last = pose
         return pose
 
-    def choices(self, k: int = 5, horizon: float = 2.0, path_time: float = 2.0) -> list[Choice]:
-        return choices(self.db, self.frame, k, horizon, path_time, self.position, self.facing)
+    def choices(self, k: int = 5, horizon: float = 2.0, path_time: float = 2.0, distinct: bool = False) -> list[Choice]:
+        return choices(self.db, self.frame, k, horizon, path_time, self.position, self.facing, distinct)
 
     @property
     def dwell_left(self) -> int:
