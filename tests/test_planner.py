@@ -56,7 +56,8 @@ def test_an_action_that_cannot_be_reached_says_why(db):
 
 def distinct_groups(db, seconds: float, distinct: bool) -> list[int]:
     """Every 0.5 s of a walk: how many different (labels, root direction) groups the 4 choices shown cover."""
-    w = walk.Walker(db, seed=5)
+    starts = np.flatnonzero(db.label_mask("walk") & db.graph.alive)
+    w = walk.Walker(db, seed=5, start=int(starts[len(starts) // 3]))
     out = []
     for _ in range(int(seconds * 2)):
         cs = w.choices(4, distinct=distinct)
