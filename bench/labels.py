@@ -73,8 +73,8 @@ def main() -> None:
     q = bridges.bridge_quality(db)
     print(
         f"bridges: {q['bridges']}; cut velocity jump p50 {q.get('cut_jump_p50', 0):.2f}, "
-        f"p99 {q.get('cut_jump_p99', 0):.2f} rad/s; natural p99 {q['natural_velocity_jump_p99']:.2f}; ratio {q.get('cut_p99_over_natural_p99') or 0:.2f}x "
-        "(goal <= 1.5x)"
+        f"p99 {q.get('cut_jump_p99', 0):.2f} rad/s; natural p99 {q['natural_velocity_jump_p99']:.2f}; "
+        f"ratio {q.get('cut_p99_over_natural_p99') or 0:.2f}x (goal <= 1.5x)"
     )
     limit = q["natural_velocity_jump_p99"]
     print(f"script {SCRIPT!r}:")
