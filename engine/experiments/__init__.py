@@ -25,8 +25,11 @@ import numpy as np
 from engine.graph import coverage, database
 from engine.synthesis import walk
 
-#: Settings an experiment may sweep (plus `weight.JOINT` for one joint's weight).
-SWEEPABLE = tuple(f.name for f in dataclasses.fields(database.Settings) if f.name != "weights")
+#: Settings an experiment may sweep (plus `weight.JOINT` for one joint's weight); the bridge
+#: settings are not among them: experiments measure the graph before bridges (engine.synthesis.bridges)
+SWEEPABLE = tuple(
+    f.name for f in dataclasses.fields(database.Settings) if f.name != "weights" and not f.name.startswith("bridge")
+)
 
 
 @dataclass(frozen=True)
