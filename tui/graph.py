@@ -67,28 +67,40 @@ def settings_texts(db) -> dict[str, str]:
     }
 
 
-def build(clips: list[tuple[str, Any]], values: dict, progress: Progress, cancelled: Callable[[], bool]):
-    """One database from all the clips (as `avatar db create` builds it): progress as it
-    goes, cancellable at each report."""
+def build(
+    clips: list[tuple[str, Any]],
+    values: dict,
+    progress: Progress,
+    cancelled: Callable[[], bool],
+    labels: dict | None = None,
+):
+    """One database from all the clips (as `avatar db create` builds it, bridges included):
+    progress as it goes, cancellable at each report. labels: engine.labels ranges per clip name."""
     database, _ = _modules()
     settings = engine_settings(values)
 
     def step(fraction: float, text: str = "") -> None:
         if cancelled():
             raise InterruptedError("cancelled")
-        progress(fraction, text)
+        progress(0.97 * fraction, text)
 
     progress(0.0, f"{len(clips)} clips")
-    db = database.create_database(clips, settings, progress=step)
+    db = database.create_database(clips, settings, progress=step, labels=labels)
+    progress(0.98, "bridges")
+    from engine.synthesis import bridges
+
+    db = bridges.connect(db)
     progress(1.0, "graph")
     _ = db.graph, coverage(db)  # the pruned graph and its coverage, computed here rather than on the event loop
     return db
 
 
-def add_clip(db, name: str, motion, progress: Progress, cancelled: Callable[[], bool]):
+def add_clip(db, name: str, motion, progress: Progress, cancelled: Callable[[], bool], labels: dict | None = None):
     database, _ = _modules()
+    from engine.synthesis import bridges
+
     progress(0.0, f"adding {name}")
-    new = database.add_clips(db, [(name, motion)])
+    new = bridges.connect(database.add_clips(db, [(name, motion)], labels=labels))
     _ = new.graph, coverage(new)
     return new
 
@@ -121,9 +133,31 @@ def stats(db) -> list[tuple[str, str]]:
         rows.append((f"transitions after {stage.replace('_', ' ')}", str(n)))
     alive = int(np.count_nonzero(g.alive))
     rows.append(("strongly connected component", f"{alive} frames ({alive / max(F, 1):.0%})"))
+    rows.append(("bridges", str(len(db.bridge_src))))
+    from engine.graph.database import label_summary
+
+    for name, t in label_summary(db).items():
+        share = t["frames_in_graph"] / max(t["frames"], 1)
+        rows.append((f"label {name}", f"{t['frames_in_graph']}/{t['frames']} in the graph ({share:.0%})"))
     for w in db.warnings:
         rows.append(("warning", str(w)))
     return rows
+
+
+def clip_labels(rows) -> dict:
+    """engine.labels ranges per clip name of archive rows: the row's category on every frame,
+    and its sidecar's ranges (NAME.labels.csv beside the original)."""
+    from engine import labels
+
+    out = {}
+    for row in rows:
+        ranges = ()
+        if row.category and labels.category(f"{row.category}/x"):
+            ranges = (labels.LabelRange(0, 2**62, labels.normalize(row.category)),)
+        if row.file:
+            ranges += labels.clip_ranges(row.file)
+        out[row.name] = ranges
+    return out
 
 
 def clip_names(db) -> list[str]:
@@ -198,6 +232,22 @@ class Choice:
     root_path: np.ndarray  # (N, 2) top-down (right, forward) from the avatar at the walk's end
     frames_ahead: int
     token: Any  # the engine's Choice
+    leads_to: str = ""  # what it leads to: the target's labels and where the root goes (Lee's higher layer)
+
+
+def label_names(db) -> tuple[str, ...]:
+    """The labels a live request can ask for: those with frames in the graph."""
+    alive = db.graph.alive
+    return tuple(n for k, n in enumerate(db.label_names) if (db.labels[:, k] & alive).any())
+
+
+def frame_at(db, item: PlayItem, index: int) -> int | None:
+    """The database frame a synthesized item shows at `index` (from its segments)."""
+    seg = item.segment_at(index)
+    if seg is None or seg.clip not in db.clip_names:
+        return None
+    c = db.clip_names.index(seg.clip)
+    return int(db.starts[c] + seg.source_frame + index - seg.start)
 
 
 class LiveWalk:
@@ -207,12 +257,12 @@ class LiveWalk:
 
     WINDOW_SECONDS = 60.0  # what the player holds; the whole walk is kept for saving
 
-    def __init__(self, db, seed: int) -> None:
+    def __init__(self, db, seed: int, start: int | None = None, position=None, facing: float | None = None) -> None:
         _, synthesis = _modules()
         self.db = db
         self.seed = seed
         self.start = 0  # first frame of the played window
-        self.walker = synthesis.Walker(db, seed=seed)
+        self.walker = synthesis.Walker(db, seed=seed, start=start, position=position, facing=facing)
         pose = self.walker.pose()
         self.frames = [pose.frame]
         self.rotations = [pose.rotations]
@@ -258,13 +308,22 @@ class LiveWalk:
         return self._local(np.asarray(self.roots[-n:])[:, [0, 2]])
 
     def choices(self, k: int) -> list[Choice]:
+        _, synthesis = _modules()
         out = []
-        for c in self.walker.choices(k):
+        for c in self.walker.choices(k, distinct=True):
             clip, f = _where(self.db, int(c.target))
             path = np.concatenate([np.asarray(self.roots[-1])[None, [0, 2]], np.asarray(c.root_path)[:, [0, 2]]])
+            labels, where = synthesis.choice_group(self.db, c.path, path, self.walker.facing)
             out.append(
                 Choice(
-                    float(c.probability), float(c.reach_probability), clip, f, self._local(path), int(c.frames_ahead), c
+                    float(c.probability),
+                    float(c.reach_probability),
+                    clip,
+                    f,
+                    self._local(path),
+                    int(c.frames_ahead),
+                    c,
+                    f"{labels.replace(';', ' ')} {where}".strip(),
                 )
             )
         return out
@@ -276,3 +335,29 @@ class LiveWalk:
     def take_default(self) -> Choice | None:
         self._extend(int(round(self.db.settings.fps)))
         return None
+
+    def request(self, label: str, shown: int):
+        """An action request (engine.control.actions) from the frame on screen, `shown`
+        (an index into the whole walk): the walk after it is dropped and planned again to
+        the label's nearest run, which it plays before walking on by chance. Returns the
+        plan (its `seconds` until the label shows); engine.control.actions.Unreachable says why not."""
+        from engine.control import actions
+
+        _, synthesis = _modules()
+        shown = max(0, min(int(shown), len(self.frames) - 1))
+        frame = int(self.frames[shown])
+        p = actions.plan(self.db, frame, label)  # (raises before anything changes)
+        del self.frames[shown + 1 :], self.rotations[shown + 1 :], self.roots[shown + 1 :]
+        from engine import quat
+
+        root = np.asarray(self.roots[-1])
+        self.walker = synthesis.Walker(
+            self.db,
+            seed=self.seed + len(self.frames),
+            start=frame,
+            position=root[[0, 2]],
+            facing=float(quat.yaw(np.asarray(self.rotations[-1])[0])),
+        )
+        self.walker.follow(p.path, hold=self.db.label_mask(p.label))
+        self._extend(len(p.path) + int(round(2 * self.db.settings.fps)))
+        return p

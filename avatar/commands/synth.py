@@ -1,9 +1,12 @@
 """avatar synth DB --frames N --seed S -o OUT.bvh|.glb|.gltf|.fbx [--onto RIG.bvh]
-[--steer T:H,... | --follow PATH.json] [--scene SCENE.json [--goal X,Z] [--radius R]]"""
+[--steer T:H,... | --follow PATH.json] [--scene SCENE.json [--goal X,Z] [--radius R]]
+[--script "walk 4, run 3, jump"] [--provenance OUT.csv]"""
 
 from __future__ import annotations
 
 import os
+
+import numpy as np
 
 from avatar.options import checked, value
 from engine import validate
@@ -78,6 +81,19 @@ def add_parser(sub) -> None:
         type=value(validate.BODY_RADIUS),
         default=None,
         help="the body's radius kept from obstacles, m (0.3)",
+    )
+    p.add_argument(
+        "--script",
+        metavar='"LABEL SECONDS, ..."',
+        default=None,
+        help='play a timeline of labels, e.g. "walk 4, run 3, jump, walk 3" (a bare label: one occurrence); '
+        "the length is the script's (docs/synthesis.md)",
+    )
+    p.add_argument(
+        "--provenance",
+        metavar="OUT.csv",
+        default=None,
+        help="write where every output frame comes from: frame, clip, clip_frame, labels, blend",
     )
     p.set_defaults(run=run)
 
@@ -155,7 +171,9 @@ def run(args) -> int:
     from engine.synthesis import walk as synthesis
     from engine.text import printable
 
-    check_outputs([("-o", args.output)], [args.db, args.follow, args.onto, args.scene])
+    check_outputs(
+        [("-o", args.output), ("--provenance", args.provenance)], [args.db, args.follow, args.onto, args.scene]
+    )
     check_can_write(args.output)
     check_publish(args)
     db = avdb.load_database(args.db)
@@ -167,6 +185,8 @@ def run(args) -> int:
         raise UsageError("--radius is the body's radius among obstacles: give it with --scene or --goal")
     if args.steer or args.follow:
         return _run_steering(args, db)
+    if args.script is not None:
+        return _run_script(args, db)
     if args.start is not None:
         if args.start >= db.num_frames:
             raise UsageError(f"--start {args.start}: the database has frames 0 to {db.num_frames - 1}")
@@ -182,6 +202,7 @@ def run(args) -> int:
     jumps = int((path[1:] != path[:-1] + 1).sum())
     print(f"wrote {printable(args.output)}: {len(path)} frames, {motion.num_joints} joints, {jumps} transitions{say}")
     publish(args.output, args.publish)
+    _write_provenance(args, db, path)
     return 0
 
 
@@ -214,6 +235,8 @@ def _run_scene(args, db) -> int:
         raise UsageError("--scene walks to a goal or along --follow; it does not take --steer")
     if args.follow is not None and args.goal is not None:
         raise UsageError("--goal and --follow: give one (a drawn path ends where it ends)")
+    if args.script is not None or args.provenance is not None:
+        raise UsageError("--scene walks to a goal around obstacles; --script and --provenance go without it")
     scene = Scene()
     if args.scene is not None:
         try:
@@ -246,6 +269,43 @@ def _run_scene(args, db) -> int:
     return 0
 
 
+def _write_provenance(args, db, path, cuts=None) -> None:
+    """--provenance: engine.synthesis.provenance's CSV of a path of database frames (cuts:
+    the output frames a transition lands on, when the path does not show them: a steered run's)."""
+    if not args.provenance:
+        return
+    from avatar.outputs import written
+    from engine.synthesis import provenance
+    from engine.synthesis.walk import blend_window
+    from engine.text import printable
+
+    window = blend_window(db, path, cuts)
+    with written(args.provenance) as tmp:
+        n = provenance.write_csv(db, path, window, tmp)
+    print(f"wrote {printable(args.provenance)}: where each of the {n} frames comes from")
+
+
+def _run_script(args, db) -> int:
+    """--script: engine.synthesis.script (docs/synthesis.md)."""
+    from avatar.outputs import written
+    from engine.export.formats import check_written
+    from engine.synthesis import script
+    from engine.text import printable
+
+    r = script.play_script(db, args.script, seed=args.seed)
+    with written(args.output, check_written(args.output, r.motion.num_frames)) as tmp:
+        say = save_motion(r.motion, tmp, args.onto, name=_stem(args.output))
+    jumps = int((r.path[1:] != r.path[:-1] + 1).sum())
+    fps = db.settings.fps
+    print(
+        f"wrote {printable(args.output)}: {len(r.path)} frames ({len(r.path) / fps:.1f} s) of the script "
+        f"{printable(args.script)}, {jumps} transitions{say}"
+    )
+    _write_provenance(args, db, r.path)
+    publish(args.output, args.publish)
+    return 0
+
+
 def _run_steering(args, db) -> int:
     """--steer / --follow: engine.control.controller (docs/steering.md)."""
     from avatar.outputs import written
@@ -254,11 +314,19 @@ def _run_steering(args, db) -> int:
     from engine.text import printable
 
     follow = _load_follow(args) if args.follow is not None else None
-    run, lines = scripted_run(db, steer=args.steer, follow=follow, frames=args.frames, seed=args.seed, speed=args.speed)
+    run, lines = scripted_run(
+        db, steer=args.steer, follow=follow, frames=args.frames, seed=args.seed, speed=args.speed, script=args.script
+    )
     with written(args.output, check_written(args.output, run.motion.num_frames)) as tmp:
         say = save_motion(run.motion, tmp, args.onto, name=_stem(args.output))
     for line in lines:
         print(printable(line))
     print(f"wrote {printable(args.output)}: {run.motion.num_frames} frames, {run.jumps} transitions{say}")
     publish(args.output, args.publish)
+    if args.provenance:
+        from engine.control.matching import matching_database_for
+        from engine.control.runs import matching_db_frames
+
+        path = matching_db_frames(db, matching_database_for(db))[run.frames]
+        _write_provenance(args, db, path, cuts=np.flatnonzero(run.frames[1:] != run.frames[:-1] + 1) + 1)
     return 0

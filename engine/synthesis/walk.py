@@ -37,6 +37,24 @@ def _blend_frames(db: Database, blend_time: float | None = None) -> int:
     return max(0, int(round(t * db.settings.fps)))
 
 
+def bridge_frames(db: Database) -> int:
+    """The blend window of a bridge (engine.synthesis.bridges), frames."""
+    return max(0, int(round(db.settings.bridge_blend_time * db.settings.fps)))
+
+
+def blend_window(db: Database, path: np.ndarray, cuts: np.ndarray | None = None) -> np.ndarray:
+    """(n,) bool: output frames of a path inside a transition's blend window (the jump's
+    target and the frames after it while the blend fades; a bridge's window is longer).
+    cuts: the output frames transitions land on (default: where the path is not consecutive)."""
+    path = np.asarray(path, dtype=np.int64)
+    out = np.zeros(len(path), bool)
+    n, nb, br = _blend_frames(db), bridge_frames(db), db.bridge_set
+    at = np.flatnonzero(path[1:] != path[:-1] + 1) + 1 if cuts is None else np.asarray(cuts, np.int64)
+    for t in at:
+        out[t : t + max(1, nb if (int(path[t - 1]), int(path[t])) in br else n)] = True
+    return out
+
+
 def _default_dwell(db: Database, blend_time: float | None = None) -> int:
     """Frames a walk follows its clip after a jump: the blend window and one frame."""
     return _blend_frames(db, blend_time) + 1
@@ -151,7 +169,15 @@ def render_path(
     facing (radians) of the output at path[0] (default: the database's)."""
     check_output_frames(len(path), db.rotations.shape[1])  # type: ignore[arg-type]
     rot, root = blend.render(
-        db.rotations, _track(db), np.asarray(path), _blend_frames(db, blend_time), position, facing, _feet(db)
+        db.rotations,
+        _track(db),
+        np.asarray(path),
+        _blend_frames(db, blend_time),
+        position,
+        facing,
+        _feet(db),
+        db.bridge_set,
+        bridge_frames(db),
     )
     return db.skeleton_motion(rot, root)
 
@@ -210,10 +236,13 @@ def choices(
     path_time: float = 2.0,
     position: npt.ArrayLike | None = None,
     facing: float | None = None,
+    distinct: bool = False,
 ) -> list[Choice]:
     """The k best jumps (by weight) reachable within `horizon` seconds from `frame`, at most
     one per target clip and half second, each with the root path it would take over the
-    following `path_time` seconds. position/facing: the output's now (default: the db's)."""
+    following `path_time` seconds. position/facing: the output's now (default: the db's).
+    distinct (Lee et al.'s higher layer): group the jumps by what they lead to (choice_group:
+    the target's labels and where the root goes) and offer the best of each group first."""
     T = _tables(db)
     g = T.graph
     fps = db.settings.fps
@@ -229,18 +258,31 @@ def choices(
         nat_p = T.cum[lo] if hi > lo and T.natural[lo] else 0.0
         stay *= nat_p
     cands.sort(key=lambda c: (-c[0], c[1]))
-    seen, out = set(), []
+    seen, picked = set(), []
     track = _track(db)
     clip = db.clip_of_frame
     bucket = max(1, int(round(fps / 2)))
     m = int(round(path_time * fps))
-    for w, n, a, b, p, rp in cands:
-        key = (int(clip[b]), int(b) // bucket)
+    for cand in cands:
+        key = (int(clip[cand[3]]), int(cand[3]) // bucket)
         if key in seen:
             continue
         seen.add(key)
-        tail = _natural_chain(T, b, m)
-        path = np.asarray(chain[: n + 1] + tail, dtype=np.int64)
+        tail = _natural_chain(T, cand[3], m)
+        picked.append((cand, np.asarray(chain[: cand[1] + 1] + tail, dtype=np.int64)))
+        if not distinct and len(picked) >= k:
+            break
+    if distinct:
+        groups: dict[tuple, list] = {}
+        for cand, path in picked:
+            P, _ = blend.root_path(track, path, position, facing)
+            groups.setdefault(choice_group(db, path, P, facing), []).append((cand, path))
+        order = sorted(groups.values(), key=lambda grp: (-grp[0][0][0], grp[0][0][1]))
+        firsts = [grp[0] for grp in order]
+        rest = sorted((x for grp in order for x in grp[1:]), key=lambda x: (-x[0][0], x[0][1]))
+        picked = firsts + rest
+    out = []
+    for (w, n, a, b, p, rp), path in picked[:k]:
         rot, root = blend.render(db.rotations, track, path, _blend_frames(db), position, facing, _feet(db))
         Y = quat.yaw(rot[:, 0])
         d = float(-db.sigma * np.log(max(w, 1e-300)))
@@ -258,9 +300,27 @@ def choices(
                 Y[1:],
             )
         )
-        if len(out) >= k:
-            break
     return out
+
+
+#: where a choice's root goes, by the end of its path: ahead, left, right, back (or staying)
+DIRECTIONS = ("ahead", "left", "back", "right")
+STAY_METRES = 0.3
+
+
+def choice_group(db: Database, path: np.ndarray, ground: np.ndarray, facing: float | None) -> tuple[str, str]:
+    """What a choice leads to: the labels of the frame it jumps to (';'-joined) and where the
+    root goes over its path (DIRECTIONS, or 'stays' within STAY_METRES)."""
+    labels = ";".join(db.frame_labels(int(path[-1])) if len(path) else ())
+    d = np.asarray(ground[-1], float) - np.asarray(ground[0], float)
+    if float(np.hypot(*d)) < STAY_METRES:
+        return labels, "stays"
+    yaw = float(_track(db).yaw[int(path[0])]) if facing is None else float(facing)
+    # (x, z) into the facing frame: forward is (sin yaw, cos yaw)
+    fwd = d[0] * np.sin(yaw) + d[1] * np.cos(yaw)
+    left = d[0] * np.cos(yaw) - d[1] * np.sin(yaw)
+    sector = int(np.round(np.arctan2(left, fwd) / (np.pi / 2))) % 4
+    return labels, DIRECTIONS[sector]
 
 
 # ---- a live walker ------------------------------------------------------------------------
@@ -289,6 +349,8 @@ class Walker:
         start: int | None = None,
         min_dwell: int | None = None,
         blend_time: float | None = None,
+        position: npt.ArrayLike | None = None,
+        facing: float | None = None,
     ):
         self.db = db
         self._T = _tables(db)
@@ -297,12 +359,15 @@ class Walker:
         self._n = _blend_frames(db, blend_time)
         self._dwell = _default_dwell(db, blend_time) if min_dwell is None else int(min_dwell)
         self.frame = _start(self._T, self._rng, start)
-        self.position = self._track.ground[self.frame].copy()
-        self.facing = float(self._track.yaw[self.frame])
+        self.position = self._track.ground[self.frame].copy() if position is None else np.array(position, float)
+        self.facing = float(self._track.yaw[self.frame]) if facing is None else float(facing)
         self._off, self._s = blend.Offset.none(db.rotations.shape[1]), 10**6
         self._since = self._dwell
         self._request: Choice | None = None
         self._request_at = 0
+        self._plan: list[int] | None = None
+        self._plan_at = 0
+        self._hold: np.ndarray | None = None
         self._feet = _feet(db)
         self._last = self.pose()  # the frame shown, and its feet once computed (foot locking)
         self._last_points: np.ndarray | None = None
@@ -322,7 +387,9 @@ class Walker:
         f = self.frame
         u = float(self._rng.random())
         r = self._request
-        if r is not None:
+        if self._plan is not None:
+            g = self._planned(f, u)
+        elif r is not None:
             want = int(r.path[self._request_at]) if self._request_at < len(r.path) else -1
             a, b = self._T.indptr[f], self._T.indptr[f + 1]
             if self._request_at <= r.frames_ahead and want in self._T.targets[a:b]:
@@ -361,8 +428,42 @@ class Walker:
         self._last = pose
         return pose
 
-    def choices(self, k: int = 5, horizon: float = 2.0, path_time: float = 2.0) -> list[Choice]:
-        return choices(self.db, self.frame, k, horizon, path_time, self.position, self.facing)
+    def choices(self, k: int = 5, horizon: float = 2.0, path_time: float = 2.0, distinct: bool = False) -> list[Choice]:
+        return choices(self.db, self.frame, k, horizon, path_time, self.position, self.facing, distinct)
+
+    @property
+    def dwell_left(self) -> int:
+        """Frames the walk must still follow its clip before it may jump."""
+        return max(0, self._dwell - self._since)
+
+    def follow(self, path: npt.ArrayLike, hold: np.ndarray | None = None) -> None:
+        """Show `path` (database frames, each a successor of the one before, starting after
+        the current frame), then the clip's natural frames while `hold` (F,) bool holds for
+        them (an action's labelled run), then the random walk again. A path that stops
+        fitting is dropped at that frame; this cancels a pending choice."""
+        self._plan = [int(x) for x in np.asarray(path).tolist()]
+        self._plan_at = 0
+        self._hold = hold
+        self._request = None
+
+    @property
+    def following(self) -> bool:
+        return self._plan is not None
+
+    def _planned(self, f: int, u: float) -> int:
+        T = self._T
+        a, b = T.indptr[f], T.indptr[f + 1]
+        plan = self._plan
+        assert plan is not None
+        if self._plan_at < len(plan):
+            want = plan[self._plan_at]
+            if want in T.targets[a:b]:
+                self._plan_at += 1
+                return want
+        elif self._hold is not None and T.natural[a] and self._hold[f] and self._hold[T.targets[a]]:
+            return T.targets[a]
+        self._plan, self._hold = None, None
+        return _next(T, f, u, self._since >= self._dwell)
 
     def request(self, choice: Choice | None) -> None:
         """Follow `choice` (from this walker's choices() at its current frame): the clip to
@@ -388,6 +489,32 @@ def angular_velocity_jumps(rotations: np.ndarray, fps: float, joints: np.ndarray
     return out
 
 
+def quality_joints(db: Database) -> np.ndarray:
+    """The joints quality figures measure: those Lee et al. weigh (every joint if none is there)."""
+    from engine.graph.features import joint_weights
+
+    joints = np.flatnonzero(joint_weights(db.names, {}, "lee") > 0)
+    return joints if len(joints) else np.arange(db.rotations.shape[1])
+
+
+def natural_jumps(db: Database) -> np.ndarray:
+    """Frame-to-frame velocity changes inside the source clips (rad/s, quality_joints)."""
+    nat = [
+        angular_velocity_jumps(db.rotations[a:b], db.settings.fps, quality_joints(db))[2:]
+        for a, b in zip(db.starts[:-1].tolist(), db.starts[1:].tolist(), strict=True)
+    ]
+    return np.concatenate(nat) if nat else np.zeros(0)
+
+
+def cut_jumps(db: Database, path: np.ndarray, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+    """Output indices of a rendered path's cuts, and each cut's velocity jump (the larger of
+    the change into the jump's target and into the frame after it), as measure_quality takes them."""
+    jumps = angular_velocity_jumps(motion.rotations, db.settings.fps, quality_joints(db))
+    at = np.flatnonzero(path[1:] != path[:-1] + 1) + 1
+    at = at[at + 1 < len(path)]
+    return at, np.maximum(jumps[at], jumps[at + 1])
+
+
 def measure_quality(db: Database, frames: int = 3000, seed: int = 0) -> dict:
     """Transition smoothness and foot skating, measured on the source clips, on the raw jumps
     of the graph and on a blended random walk. Velocity jumps are in rad/s per frame over the
@@ -397,17 +524,9 @@ def measure_quality(db: Database, frames: int = 3000, seed: int = 0) -> dict:
     from engine.graph.contacts import foot_joints, foot_skating
 
     fps = db.settings.fps
-    from engine.graph.features import joint_weights
-
-    joints = np.flatnonzero(joint_weights(db.names, {}, "lee") > 0)
-    if len(joints) == 0:
-        joints = np.arange(db.rotations.shape[1])
+    joints = quality_joints(db)
     starts = db.starts
-    nat = []
-    for c in range(db.num_clips):
-        a, b = int(starts[c]), int(starts[c + 1])
-        nat.append(angular_velocity_jumps(db.rotations[a:b], fps, joints)[2:])
-    nat = np.concatenate(nat) if nat else np.zeros(0)
+    nat = natural_jumps(db)
     p99 = float(np.percentile(nat, 99)) if len(nat) else 0.0
     out = {"natural_velocity_jump_p50": float(np.median(nat)) if len(nat) else 0.0, "natural_velocity_jump_p99": p99}
     g = db.graph
@@ -428,13 +547,11 @@ def measure_quality(db: Database, frames: int = 3000, seed: int = 0) -> dict:
     path = random_walk(db, frames, seed)
     m = render_path(db, path)
     jumps = angular_velocity_jumps(m.rotations, fps, joints)
-    at = np.flatnonzero(path[1:] != path[:-1] + 1) + 1
-    at = at[at + 1 < len(path)]
+    at, cut = cut_jumps(db, path, m)
     n = max(_blend_frames(db), 1)
     window = np.zeros(len(path), bool)
     for t in at:
         window[t : t + n + 1] = True
-    cut = np.maximum(jumps[at], jumps[at + 1])
     if len(at):
         out.update(
             walk_transitions=int(len(at)),
