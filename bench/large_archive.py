@@ -97,13 +97,13 @@ def large_archive(frames: int, fps: float = 30.0, seed: int = 0, archive: str | 
     return out
 
 
-def archive_arrays(frames: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, int]:
+def archive_arrays(frames: int, archive: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, int]:
     """What a build takes, for `frames` frames of large_archive (31-joint CMU skeleton, 30 fps):
     rotation features (F, 168) float32, clip starts, foot-contact codes, sigma (0.1 x the mean
     distance) and the number of clips."""
     from engine.graph import contacts, distances, features
 
-    clips = [m for _, m in large_archive(frames)]
+    clips = [m for _, m in large_archive(frames, archive=archive)]
     m0 = clips[0]
     rot = np.concatenate([m.rotations for m in clips])
     root = np.concatenate([m.root for m in clips])

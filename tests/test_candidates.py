@@ -15,10 +15,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SAMPLE_ARCHIVE
 
 from engine.graph import avdb, candidates, features, motion_graph, pruning
 
 ROOT = Path(__file__).resolve().parents[1]
+SAMPLE = str(SAMPLE_ARCHIVE)  # the bench's generator, on the session's copy of the sample
 sys.path.insert(0, str(ROOT / "bench"))
 
 from large_archive import archive_arrays, large_archive  # noqa: E402
@@ -26,7 +28,7 @@ from large_archive import archive_arrays, large_archive  # noqa: E402
 
 @pytest.fixture(scope="module")
 def small():
-    return archive_arrays(6000)[:4]
+    return archive_arrays(6000, SAMPLE)[:4]
 
 
 def _keys(src, dst, F):
@@ -45,9 +47,9 @@ def _recall_within_one(ref_src, ref_dst, got_src, got_dst, F) -> float:
 
 
 def test_generator_is_seeded_and_sized():
-    a = large_archive(3000, seed=3)
-    b = large_archive(3000, seed=3)
-    c = large_archive(3000, seed=4)
+    a = large_archive(3000, seed=3, archive=SAMPLE)
+    b = large_archive(3000, seed=3, archive=SAMPLE)
+    c = large_archive(3000, seed=4, archive=SAMPLE)
     assert sum(m.num_frames for _, m in a) == 3000
     assert [n for n, _ in a] == [n for n, _ in b]
     assert all(np.array_equal(x.rotations, y.rotations) for (_, x), (_, y) in zip(a, b, strict=True))
@@ -141,7 +143,7 @@ def _rows(path):
 
 
 def test_cli_ann_and_transitions_csv(tmp_path):
-    files = sorted((ROOT / "archive" / "walk").glob("*.bvh"))[:3]
+    files = sorted((SAMPLE_ARCHIVE / "walk").glob("*.bvh"))[:3]
     db = tmp_path / "ann.avdb"
     r = _avatar("db", "create", db, "--base", *files, "--candidates", "ann", "--max-per-frame", "8")
     assert r.returncode == 0, r.stderr
@@ -218,7 +220,7 @@ def cluster(tmp_path_factory):
 
 
 def test_dask_exact_build_is_identical_to_local(cluster):
-    X, starts, cc, sigma = archive_arrays(20_000)[:4]
+    X, starts, cc, sigma = archive_arrays(20_000, SAMPLE)[:4]
     local = candidates.build_candidates(X, starts, cc, sigma, 0.3, 6, method="exact")
     remote = candidates.build_candidates(X, starts, cc, sigma, 0.3, 6, method="exact", scheduler=cluster)
     assert local.counts == remote.counts
@@ -228,7 +230,7 @@ def test_dask_exact_build_is_identical_to_local(cluster):
 
 
 def test_dask_cli_and_environment_variable(cluster, tmp_path):
-    files = sorted((ROOT / "archive" / "run").glob("*.bvh"))[:2]
+    files = sorted((SAMPLE_ARCHIVE / "run").glob("*.bvh"))[:2]
     a, b = tmp_path / "local.avdb", tmp_path / "dask.avdb"
     r = _avatar("db", "create", a, "--base", *files, "--candidates", "exact")
     assert r.returncode == 0, r.stderr
@@ -242,14 +244,14 @@ def test_dask_cli_and_environment_variable(cluster, tmp_path):
 
 def test_dask_unreachable_scheduler_is_one_clear_line(tmp_path):
     pytest.importorskip("distributed")
-    files = sorted((ROOT / "archive" / "run").glob("*.bvh"))[:1]
+    files = sorted((SAMPLE_ARCHIVE / "run").glob("*.bvh"))[:1]
     r = _avatar("db", "create", tmp_path / "x.avdb", "--base", *files, "--scheduler", f"tcp://127.0.0.1:{_free_port()}")
     assert r.returncode == 1
     assert "Traceback" not in r.stderr and "scheduler" in r.stderr
 
 
 def test_features_in_runs_of_clips_are_identical(monkeypatch):
-    clips = [m for _, m in large_archive(4000)]
+    clips = [m for _, m in large_archive(4000, archive=SAMPLE)]
     rot = np.concatenate([m.rotations for m in clips])
     root = np.concatenate([m.root for m in clips])
     starts = np.concatenate(([0], np.cumsum([m.num_frames for m in clips]))).astype(np.int64)

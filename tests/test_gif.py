@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import SAMPLE_ARCHIVE
+from conftest import ROOT, SAMPLE_ARCHIVE
 from PIL import Image
 from pty_support import run_on_a_terminal
 
@@ -205,7 +205,7 @@ def test_a_script_without_a_main_guard_makes_a_long_gif_with_the_helper_and_runs
         f"render_gif(m, {str(tmp_path / 'x.gif')!r}, (80, 60), slice(0, {HELPER_MIN_FRAMES + 40}), 1)\n"
         "print('answered', render_helper().answered)\n"
     )
-    env = dict(os.environ, PYTHONPATH=str(SAMPLE_ARCHIVE.parent))
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=300)
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr
     lines = proc.stdout.split()
