@@ -1,7 +1,8 @@
 """The command line's errors, and how any error is said to the person at the terminal.
 
 `UsageError` (exit status 2) is a command given wrongly: a bad value, an output that is
-also an input. `OutputError` (exit status 1) is an output file that cannot be written.
+also an input. `OutputError` (exit status 1) is an output file that cannot be written,
+`InputError` (exit status 1) input files that cannot be used (avatar/clips.py).
 `describe(exc)` turns the project's typed errors (engine.errors.AvatarError), OS errors
 and memory errors into one line of plain words; avatar/cli.py prints it.
 """
@@ -17,6 +18,10 @@ from engine.text import printable
 
 class UsageError(AvatarError, ValueError):
     """The command was given wrongly (exit status 2)."""
+
+
+class InputError(AvatarError):
+    """Input files that cannot be used (exit status 1): the message names them."""
 
 
 class OutputError(AvatarError):

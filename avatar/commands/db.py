@@ -6,6 +6,7 @@ import json
 import os
 import sys
 
+from avatar.clips import add_strict_option
 from avatar.options import value
 from avatar.progress import add_quiet_option
 from engine import validate
@@ -97,11 +98,13 @@ def add_parser(sub) -> None:
         help="joint weight override, by the maximal skeleton's joint name (repeatable)",
     )
     c.add_argument("--no-clean", action="store_true", help="keep outlier frames (e.g. a leading T-pose)")
+    add_strict_option(c)
     add_quiet_option(c)
     c.set_defaults(run=run_create)
     a = dsub.add_parser("add", help="add clips to a database (only the new distances are computed)")
     a.add_argument("db")
     a.add_argument("files", nargs="+", metavar="FILE")
+    add_strict_option(a)
     add_quiet_option(a)
     a.set_defaults(run=run_add)
     i = dsub.add_parser("info", help="clips, frames, transitions after each pruning rule, quality")
@@ -116,12 +119,6 @@ def add_parser(sub) -> None:
     )
     i.set_defaults(run=run_info)
     p.set_defaults(run=lambda args: p.print_help() or 2)
-
-
-def _clips(files):
-    import engine
-
-    return [(str(f), engine.load_bvh(f)) for f in files]
 
 
 def _weights(items) -> dict[str, float]:
@@ -143,6 +140,7 @@ def check_database(path) -> None:
 
 
 def run_create(args) -> int:
+    from avatar.clips import read_clips
     from avatar.outputs import check_outputs, written
     from avatar.progress import progress_bar
     from engine.graph import avdb, database
@@ -169,16 +167,33 @@ def run_create(args) -> int:
 
     scheduler = scheduler_address(args.scheduler)
     method = "exact" if scheduler and args.candidates == "auto" else args.candidates
-    clips = _clips(args.base)
+    read = read_clips("avatar db create", args.base, args.strict)
+    left: list | None = None if args.strict else []
     with progress_bar(f"building {os.path.basename(args.db)}", quiet=args.quiet) as bar:
-        db = database.create_database(clips, s, progress=bar, method=method, scheduler=scheduler, seed=args.seed)
+        db = database.create_database(
+            read.clips, s, progress=bar, method=method, scheduler=scheduler, seed=args.seed, left_out=left
+        )
+    clips = _converted(read, left, "avatar db create")
     with written(args.db, check_database) as tmp:
         avdb.save_database(db, tmp)
-    _print_summary(args.db, db, clips, f"created with {len(clips)} {'file' if len(clips) == 1 else 'files'}")
+    what = f"created with {len(clips)} {'file' if len(clips) == 1 else 'files'}"
+    _print_summary(args.db, db, clips, what, given=read.given)
     return 0
 
 
+def _converted(read, left, prog: str) -> list:
+    """The clips the build took: those read, less those it could not convert (named on stderr)."""
+    from avatar.clips import tell_left_out
+
+    if not left:
+        return read.clips
+    tell_left_out(prog, left)
+    gone = {name for name, _ in left}
+    return [c for c in read.clips if c[0] not in gone]
+
+
 def run_add(args) -> int:
+    from avatar.clips import read_clips
     from avatar.errors import UsageError
     from avatar.outputs import same_file, written
     from avatar.progress import progress_bar
@@ -189,18 +204,25 @@ def run_add(args) -> int:
             raise UsageError(f"{f} is the database itself; name the BVH files to add")
     db = avdb.load_database(args.db)
     before = database.describe_database(db)
-    clips = _clips(args.files)
+    read = read_clips("avatar db add", args.files, args.strict)
     notes: list[str] = []
+    left: list | None = None if args.strict else []
     with progress_bar(f"adding to {os.path.basename(args.db)}", quiet=args.quiet) as bar:
-        db = database.add_clips(db, clips, progress=bar, notes=notes)
+        db = database.add_clips(db, read.clips, progress=bar, notes=notes, left_out=left)
+    clips = _converted(read, left, "avatar db add")
     with written(args.db, check_database) as tmp:
         avdb.save_database(db, tmp)
-    _print_summary(args.db, db, clips, f"added {len(clips)} {'file' if len(clips) == 1 else 'files'}", notes, before)
+    what = f"added {len(clips)} {'file' if len(clips) == 1 else 'files'}"
+    _print_summary(args.db, db, clips, what, notes, before, given=read.given)
     return 0
 
 
-def summary_lines(d: dict, clips=(), what: str = "", notes=(), before: dict | None = None) -> list[str]:
-    """What a create or add put in, what it left out and why, in plain words (d: describe_database)."""
+def summary_lines(
+    d: dict, clips=(), what: str = "", notes=(), before: dict | None = None, given: int | None = None
+) -> list[str]:
+    """What a create or add put in, what it left out and why, in plain words (d: describe_database);
+    given: how many files the command was given, when some may not have been read (avatar.clips)."""
+    from avatar.clips import built_from
     from engine.text import printable
 
     F = max(d["frames"], 1)
@@ -231,6 +253,9 @@ def summary_lines(d: dict, clips=(), what: str = "", notes=(), before: dict | No
                 f"  left out: {cut} of {motion.num_frames} frames of {printable(str(name))} "
                 "(outlier frames, such as a synthetic T-pose)"
             )
+    used = sum(1 for name, _ in clips if str(name) in kept)
+    if given is not None and used < given:
+        lines.append(f"  {built_from(used, given)}")
     for w in d["coverage_warnings"]:
         lines.append(f"  warning: {printable(w)}")
     for w in d["warnings"]:
@@ -238,13 +263,13 @@ def summary_lines(d: dict, clips=(), what: str = "", notes=(), before: dict | No
     return lines
 
 
-def _print_summary(path, db, clips=(), what: str = "", notes=(), before=None) -> None:
+def _print_summary(path, db, clips=(), what: str = "", notes=(), before=None, given=None) -> None:
     from engine.graph import database
     from engine.text import printable
 
     d = database.describe_database(db)
     print(printable(str(path)))
-    for line in summary_lines(d, clips, what, notes, before):
+    for line in summary_lines(d, clips, what, notes, before, given):
         print(line)
 
 

@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
+
+from avatar.clips import add_strict_option
+
+PROG = "avatar experiment"
 
 
 def add_parser(sub) -> None:
@@ -19,7 +24,11 @@ def add_parser(sub) -> None:
         "inputs",
         nargs="+",
         metavar="CATEGORY_OR_FILE",
-        help="BVH files, or folders (an archive category such as archive/walk) whose .bvh files to use",
+        help="BVH files, folders whose .bvh files to use, or an archive's category names (walk: the walk/ "
+        "folder of the archive given with --archive, of the archive the current folder is in, or of ./archive)",
+    )
+    p.add_argument(
+        "--archive", metavar="ARCHIVE", default=None, help="the archive whose categories the names are (see above)"
     )
     p.add_argument(
         "--sweep",
@@ -39,6 +48,7 @@ def add_parser(sub) -> None:
         "--walk-frames", type=int, default=3000, help="frames of the random walk the quality is measured on (3000)"
     )
     p.add_argument("--seed", type=int, default=0, help="random walk seed (0)")
+    add_strict_option(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(run=run)
 
@@ -50,11 +60,49 @@ def _fail(msg: str, code: int = 1) -> int:
     return code
 
 
-def bvh_files(inputs) -> list[Path]:
-    """The .bvh files named, or found under the folders named (not under .avatar/), sorted; ValueError if none."""
+def archive_roots(archive: str | None) -> list[Path]:
+    """Where a category name is looked for: --archive; else the archive the current folder is in
+    (the nearest folder up with an .avatar/ index), then ./archive, the default archive."""
+    from engine import archive as index
+
+    if archive is not None:
+        if not Path(archive).is_dir():
+            raise ValueError(f"--archive {archive}: no such folder")
+        return [Path(archive)]
+    here = Path.cwd()
+    inside = [d for d in (here, *here.parents) if index.index_path(d).is_file()][:1]
+    return [*inside, Path("archive")]
+
+
+def _category_name(name: str) -> bool:
+    return bool(name) and "/" not in name and os.sep not in name and not name.startswith(".")
+
+
+def _category(name: str, roots: list[Path]) -> Path | None:
+    return next((r / name for r in roots if (r / name).is_dir()), None) if _category_name(name) else None
+
+
+def input_folder_or_file(x: str, archive: str | None) -> Path:
+    """A path as given, or an archive's category by name (with --archive, the category first)."""
+    roots = archive_roots(archive)
+    found = _category(x, roots) if archive is not None or not Path(x).exists() else None
+    if found is not None or Path(x).exists():
+        return found or Path(x)
+    where = next((r for r in roots if r.is_dir()), None) if _category_name(x) else None
+    if where is None:
+        hint = " (a category name needs an archive: --archive ARCHIVE)" if _category_name(x) else ""
+        raise ValueError(f"{x}: no such file or folder{hint}")
+    cats = sorted(d.name for d in where.iterdir() if d.is_dir() and not d.name.startswith("."))
+    known = f"the categories of {where}: {', '.join(cats)}" if cats else f"{where} has no categories"
+    raise ValueError(f"{x}: no such file, folder or category ({known}; or give --archive ARCHIVE)")
+
+
+def bvh_files(inputs, archive: str | None = None) -> list[Path]:
+    """The .bvh files named, or found under the folders or categories named (not under .avatar/),
+    sorted; ValueError if none."""
     out = []
     for x in inputs:
-        p = Path(x)
+        p = input_folder_or_file(x, archive)
         if p.is_dir():
             found = sorted(
                 f for f in p.rglob("*") if f.suffix.lower() == ".bvh" and ".avatar" not in f.parts and f.is_file()
@@ -62,21 +110,19 @@ def bvh_files(inputs) -> list[Path]:
             if not found:
                 raise ValueError(f"{x}: no .bvh files in this folder")
             out += found
-        elif p.is_file():
-            out.append(p)
         else:
-            raise ValueError(f"{x}: no such file or folder")
+            out.append(p)
     return list(dict.fromkeys(out))
 
 
 def run(args) -> int:
-    import engine
+    from avatar.clips import built_from, read_clips, tell_left_out
     from avatar.progress import progress_bar
     from engine import experiments
     from engine.graph import database
 
     try:
-        files = bvh_files(args.inputs)
+        files = bvh_files(args.inputs, args.archive)
         sweeps = [experiments.parse_sweep(s) for s in args.sweep]
         fixed = {}
         for s in args.set:
@@ -92,14 +138,17 @@ def run(args) -> int:
         out = Path(args.output)
         if out.exists() and not out.is_dir():
             raise ValueError(f"-o {args.output}: exists and is not a folder")
-        clips = [(str(f), engine.load_bvh(f)) for f in files]
-    except (ValueError, OSError, engine.BvhError) as exc:
-        return _fail(str(exc), 2 if isinstance(exc, ValueError) and not isinstance(exc, engine.BvhError) else 1)
+    except (ValueError, OSError) as exc:
+        return _fail(str(exc), 2 if isinstance(exc, ValueError) else 1)
+    read = read_clips(PROG, files, args.strict)
+    left = None if args.strict else list(read.left_out)
     n = len(experiments.grid(sweeps)) or 1
-    print(f"avatar experiment: {len(clips)} clips, {n} settings", file=sys.stderr)
+    print(f"{PROG}: {len(read.clips)} clips, {n} settings", file=sys.stderr)
     try:
         with progress_bar("experiment", quiet=args.quiet) as bar:
-            result = experiments.run(clips, base, sweeps, walk_frames=args.walk_frames, seed=args.seed, progress=bar)
+            result = experiments.run(
+                read.clips, base, sweeps, walk_frames=args.walk_frames, seed=args.seed, progress=bar, left_out=left
+            )
         from engine.experiments import report
 
         index = report.write_report(result, out)
@@ -118,5 +167,8 @@ def run(args) -> int:
             f"{r['frames_in_graph']}/{r['frames']} frames in the graph; least: {printable(worst)} "
             f"{100 * r['min_source_share_in_graph']:.0f}%"
         )
+    tell_left_out(PROG, result["left_out"][len(read.left_out) :])  # those the builds could not convert
+    if result["left_out"]:
+        print(f"  {built_from(len(result['clips']), read.given)}")
     print(f"wrote {printable(str(index))} and {printable(str(out / 'results.json'))}")
     return 0

@@ -166,16 +166,20 @@ def run(
     seed: int = 0,
     progress=None,
     keep=None,
+    left_out: database.LeftOut | None = None,
 ) -> dict:
     """Build and measure one database per combination of the sweeps' values.
 
     clips: [(name, Motion)]; sources: a source per clip (default: source_of(name)).
     progress(fraction, what) is called between steps (raise from it to stop).
     keep: index of the run whose database is returned as result["database"] (default: the
-    run closest to `base`, for the distance-matrix picture)."""
+    run closest to `base`, for the distance-matrix picture).
+    left_out: if given, clips that cannot be converted are listed there (name, why) and every run
+    goes on without them (result["left_out"]); otherwise one stops the experiment."""
     clips = list(clips)
     if not clips:
         raise ValueError("no clips to experiment on")
+    source_by_name = None if sources is None else dict(zip((n for n, _ in clips), sources, strict=True))
     combos = grid(sweeps) or [{}]
     settings = [settings_for(base, c) for c in combos]  # all checked before any work starts
     runs = []
@@ -187,13 +191,17 @@ def run(
         if progress is not None:
             progress(n / len(combos), ", ".join(f"{k}={v}" for k, v in changes.items()) or "defaults")
         t0 = time.perf_counter()
-        db = database.create_database(clips, s)
+        found: database.LeftOut | None = None if left_out is None else []
+        db = database.create_database(clips, s, left_out=found)
         build = time.perf_counter() - t0
-        clip_sources = list(sources) if sources is not None else None
-        if clip_sources is None:
+        if found and left_out is not None:  # the same clips fail every run: leave them out of the next
+            left_out += found
+            gone = {name for name, _ in found}
+            clips = [c for c in clips if c[0] not in gone]
+        if source_by_name is None:
             clip_sources = [source_of(name) for name in db.clip_names]
         else:
-            by_name = {name: src for (name, _), src in zip(clips, clip_sources, strict=True)}
+            by_name = source_by_name
             clip_sources = [
                 by_name[name.split("#")[0]] if name not in by_name else by_name[name] for name in db.clip_names
             ]
@@ -206,6 +214,7 @@ def run(
         progress(1.0, "done")
     return {
         "clips": [name for name, _ in clips],
+        "left_out": [list(x) for x in left_out or ()],
         "sweeps": {s.key: list(s.values) for s in sweeps},
         "base_settings": base.to_json(),
         "runs": runs,

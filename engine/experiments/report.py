@@ -191,6 +191,7 @@ source clips' own frame-to-frame changes; at most 1 means the cuts are as smooth
 {% for img in plots %}<p><img src="{{ img }}" alt="{{ img }}"></p>{% endfor %}
 {% if matrix %}<h2>Distance matrix</h2><p>Run: {{ matrix_label }}.</p><p><img src="{{ matrix }}" alt="distance matrix"></p>{% endif %}
 <h2>Clips</h2><ul>{% for c in clips %}<li>{{ c }}</li>{% endfor %}</ul>
+{% if left_out %}<h2>Left out</h2><ul>{% for name, why in left_out %}<li>{{ name }}: {{ why }}</li>{% endfor %}</ul>{% endif %}
 <p>All figures are in results.json.</p>
 </body></html>
 """
@@ -234,6 +235,7 @@ def write_report(result: dict, out_dir, visit_frames: int = 5000) -> Path:
     kept = result.get("kept_run")
     html = env.from_string(_TEMPLATE).render(
         clips=result["clips"],
+        left_out=result.get("left_out", []),
         sources=sources,
         runs=runs,
         sweeps=result["sweeps"],

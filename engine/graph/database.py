@@ -356,8 +356,15 @@ Progress = Callable[[float, str], object]
 _Row = tuple[str, Motion, tuple[int, int]]
 
 
+#: clips a build left out: (name, why), filled in when a caller asks for the build to go on without them
+LeftOut = list[tuple[str, str]]
+
+
 def _prepare_all(
-    clips: list[tuple[str, Motion]], settings: Settings, progress: Progress | None = None
+    clips: list[tuple[str, Motion]],
+    settings: Settings,
+    progress: Progress | None = None,
+    left_out: LeftOut | None = None,
 ) -> tuple[list[_Row], set[str], list[str]]:
     rows: list[_Row] = []
     flips: set[str] = set()
@@ -368,7 +375,10 @@ def _prepare_all(
         try:
             segs, f = prepare_clip(motion, settings)
         except ValueError as exc:  # engine.ConversionError: not a humanoid we can convert
-            raise DatabaseError(name, f"cannot add this clip: {exc}") from exc
+            if left_out is None:
+                raise DatabaseError(name, f"cannot add this clip: {exc}") from exc
+            left_out.append((name, f"cannot add this clip: {exc}"))
+            continue
         flips.update(f)
         for k, (m, rng) in enumerate(segs):
             label = name if len(segs) == 1 else f"{name}#{k}"
@@ -388,6 +398,7 @@ def create_database(
     method: str = "exact",
     scheduler: str | None = None,
     seed: int = 0,
+    left_out: LeftOut | None = None,
 ) -> Database:
     """A database from clips (a Motion, or a list of (name, Motion)); the first fixes the skeleton.
 
@@ -395,14 +406,16 @@ def create_database(
     thread); an exception raised from it stops the build and propagates (a cancel).
     method: how transitions are found, "exact", "ann" or "auto" (engine.graph.candidates);
     scheduler: a Dask scheduler address for an exact build on a cluster; seed: ANN's seed.
-    A max_per_frame of -1 is the default cap for the database's size (Database.graph)."""
+    A max_per_frame of -1 is the default cap for the database's size (Database.graph).
+    left_out: if given, a clip that cannot be converted is listed there (name, why) and the build
+    goes on without it; otherwise it stops the build (DatabaseError naming the clip)."""
     settings = settings or Settings()
     if method not in candidates.METHODS:
         raise ValueError(f"candidates must be one of {', '.join(candidates.METHODS)}, not {method!r}")
     if method == "ann" and scheduler:
         raise ValueError("a Dask scheduler runs exact builds: use --candidates exact with --scheduler")
     clips = [(name, base)] if isinstance(base, Motion) else list(base)
-    rows, flips, notes = _prepare_all(clips, settings, progress)
+    rows, flips, notes = _prepare_all(clips, settings, progress, left_out)
     if not rows:
         raise DatabaseError(None, "the clips have no usable frames")
     m0 = rows[0][1]
@@ -444,6 +457,7 @@ def add_clips(
     clips: Iterable[tuple[str, Motion]],
     progress: Progress | None = None,
     notes: list[str] | None = None,
+    left_out: LeftOut | None = None,
 ) -> Database:
     """The database `create_database` would build from db's clips and these: [(name, Motion)].
 
@@ -451,9 +465,9 @@ def add_clips(
     pairs that touch the new frames are computed. sigma changes when it is derived from the
     clips (the rotations metric's sigma_factor x mean distance), and the weights when an added
     clip has a flipping joint that counted so far; then every distance is computed again.
-    notes, if given, gets a plain-words line saying which happened. progress: as for create."""
+    notes, if given, gets a plain-words line saying which happened. progress, left_out: as for create."""
     s = db.settings
-    rows, flips, clip_notes = _prepare_all(list(clips), s, progress)
+    rows, flips, clip_notes = _prepare_all(list(clips), s, progress, left_out)
     for label, m, _ in rows:
         if tuple(m.names) != db.names or not np.array_equal(m.parents, db.parents):
             raise DatabaseError(
