@@ -68,9 +68,25 @@ def limb_errors(walk_motion, back, report) -> dict[str, float]:
     return out
 
 
+def with_root_offset_at_the_hips(rig_path, motion, out_dir):
+    """The rig as Mixamo, Bandai Namco and MakeHuman exports give it: the root's OFFSET at the
+    hips' rest height (`0 99.79 0`), the frames as they were (absolute, as Blender reads them)."""
+    rig = engine.load_bvh(rig_path)
+    on_rig, report = onto(motion, rig)
+    up = np.array(report.rig.axes).T @ [0.0, 1.0, 0.0]  # the rig's up axis
+    height = float(np.round(np.median(on_rig.root @ up), 2))
+    lines = rig_path.read_text(encoding="utf-8").splitlines()
+    at = next(i for i, ln in enumerate(lines) if ln.strip().startswith("OFFSET"))
+    lines[at] = "\tOFFSET " + " ".join(f"{v:.2f}" for v in height * up + 0.0)
+    p = out_dir / f"rig_{rig_path.stem.replace(' ', '_')}.bvh"
+    p.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return p
+
+
 @pytest.fixture(scope="module")
 def written(walk, tmp_path_factory):
-    """Each rig that is present: (rig, the walk on it read back, report, path)."""
+    """Each rig that is present, and each with a root OFFSET at the hips where its own is zero:
+    (rig, the walk on it read back, report, path, the walk on it before writing)."""
     _, motion = walk
     out = tmp_path_factory.mktemp("onto")
     result = {}
@@ -79,23 +95,35 @@ def written(walk, tmp_path_factory):
             path = corpus_file(rel)
         except pytest.skip.Exception:
             continue
-        rig = engine.load_bvh(path)
-        on_rig, report = onto(motion, rig)
-        p = out / f"{i}_{path.stem.replace(' ', '_')}.bvh"
-        engine.save_bvh(on_rig, p, keep_channels=True)
-        result[rel] = (rig, engine.load_bvh(p), report, p)
+        rigs = {rel: path}
+        if not engine.load_bvh(path).offsets[0].any():
+            rigs[rel + " +root"] = with_root_offset_at_the_hips(path, motion, out)
+        for key, rig_path in rigs.items():
+            rig = engine.load_bvh(rig_path)
+            on_rig, report = onto(motion, rig)
+            p = out / f"{i}_{rig_path.stem.replace(' ', '_')}{'_root' if key != rel else ''}.bvh"
+            engine.save_bvh(on_rig, p, keep_channels=True)
+            result[key] = (rig, engine.load_bvh(p), report, p, on_rig)
     return result
 
 
-@pytest.mark.parametrize("rel", RIGS)
+@pytest.mark.parametrize("rel", [r + v for r in RIGS for v in ("", " +root")])
 def test_a_walk_onto_a_rig_has_the_rigs_skeleton_and_limb_directions(walk, written, rel):
     if rel not in written:
-        corpus_file(rel)  # skips with the reason
+        corpus_file(rel.removesuffix(" +root"))  # skips with the reason
+        pytest.skip("the rig's own root OFFSET is not zero: tested as it is")
     _, motion = walk
-    rig, back, report, _ = written[rel]
+    rig, back, report, path, on_rig = written[rel]
     assert back.names == rig.names
     assert np.array_equal(back.parents, rig.parents)
-    assert np.array_equal(back.offsets[1:], rig.offsets[1:])  # the root's OFFSET is written as zero
+    assert np.array_equal(back.offsets, rig.offsets)  # the root's too: Blender's rest position of the hips
+    root_offset = next(ln for ln in path.read_text().splitlines() if ln.strip().startswith("OFFSET"))
+    assert np.array_equal(np.array(root_offset.split()[1:], float), rig.offsets[0])
+    if rel.endswith("+root") or rel.startswith("makehuman"):
+        assert rig.offsets[0].any()
+    # and the motion is where onto put it: root channels absolute, read back so without doubt
+    assert back.warnings == ()
+    assert np.abs(back.positions() - on_rig.positions()).max() <= 1e-7 * rig.size
     assert np.array_equal(back.end_parents, rig.end_parents) and np.array_equal(back.end_offsets, rig.end_offsets)
     assert back.channels[1:] == rig.channels[1:] and back.rotation_orders == rig.rotation_orders
     assert back.num_frames == motion.num_frames and back.frame_time == pytest.approx(motion.frame_time)
@@ -111,7 +139,7 @@ def test_a_walk_onto_a_rig_has_the_rigs_skeleton_and_limb_directions(walk, writt
 def test_back_through_the_converter_the_rig_gives_the_walk_again(walk, written):
     """convert(onto(walk, rig)): the limb bones of the walk again (the round trip closes)."""
     _, motion = walk
-    rig, back, _, _ = written.get("makehuman/walk1.bvh") or next(iter(written.values()))
+    rig, back, _, _, _ = written.get("makehuman/walk1.bvh") or next(iter(written.values()))
     again, _ = engine.convert(back)
     for name in ("LeftUpLeg", "LeftLeg", "RightArm", "RightForeArm"):
         j = motion.index(name)
@@ -147,6 +175,7 @@ def test_synth_and_convert_write_onto_a_rig(walk, tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert "on the rig" in r.stdout and "makehuman" in r.stdout
+    assert f"60 frames, {rig.num_joints} joints," in r.stdout  # the rig's, not the maximal skeleton's 71
     s = engine.load_bvh(tmp_path / "s.bvh")
     assert s.names == rig.names and s.num_frames == 60
     r = _avatar("convert", corpus_file("cmu_asf_amc/01_01.amc"), tmp_path / "c.bvh", "--onto", rig_path, "--report")
@@ -174,10 +203,11 @@ def test_blender_imports_each_rig_file_with_our_forward_kinematics(written, tmp_
     if BLENDER is None:
         pytest.skip(NO_BLENDER)
     assert written
-    paths = {rel: str(p) for rel, (_, _, _, p) in written.items()}
+    paths = {rel: str(p) for rel, (_, _, _, p, _) in written.items()}
+    assert any(written[rel][0].offsets[0].any() for rel in written)  # a root OFFSET that is not zero
     dump_path = tmp_path / "heads.json"
     run_blender(SCRIPTS / "dump_bone_heads.py", str(dump_path), *paths.values())
     dumped = json.loads(dump_path.read_text())["files"]
-    for rel, (_, back, _, _) in written.items():
+    for rel, (_, back, _, _, _) in written.items():
         figures = compare_with_blender(back, dumped[paths[rel]])
         assert figures["relative"] <= 1e-4, (rel, figures)

@@ -61,20 +61,21 @@ def check_bvh(frames: int):
     return check
 
 
-def save_motion(motion, output: str | os.PathLike[str], rig_path: str | None) -> str:
+def save_motion(motion, output: str | os.PathLike[str], rig_path: str | None) -> tuple[int, str]:
     """Write `motion` (maximal skeleton) to `output`, on the rig of `rig_path` when given;
-    returns what to add to the summary line. The rig's errors are BvhError/ConversionError."""
+    returns the joints written and what to add to the summary line. The rig's errors are
+    BvhError/ConversionError."""
     import engine
 
     if rig_path is None:
         engine.save_bvh(motion, output)
-        return ""
+        return motion.num_joints, ""
     from engine.retarget.rig import onto
     from engine.text import printable
 
     out, report = onto(motion, engine.load_bvh(rig_path))
     engine.save_bvh(out, output, keep_channels=True)
-    return (
+    return out.num_joints, (
         f", on the rig {printable(str(rig_path))} ({report.rig.convention}: {len(report.rig.mapping)} of "
         f"{out.num_joints} joints driven, {len(report.kept)} at rest)"
     )
@@ -104,9 +105,9 @@ def run(args) -> int:
     path = synthesis.random_walk(db, args.frames, args.seed, args.start, args.min_dwell)
     motion = synthesis.render_path(db, path)
     with written(args.output, check_bvh(motion.num_frames)) as tmp:
-        say = save_motion(motion, tmp, args.onto)
+        joints, say = save_motion(motion, tmp, args.onto)
     jumps = int((path[1:] != path[:-1] + 1).sum())
-    print(f"wrote {printable(args.output)}: {len(path)} frames, {motion.num_joints} joints, {jumps} transitions{say}")
+    print(f"wrote {printable(args.output)}: {len(path)} frames, {joints} joints, {jumps} transitions{say}")
     return 0
 
 
@@ -130,7 +131,7 @@ def _run_steering(args, db) -> int:
             raise UsageError(f"--follow {args.follow}: a path needs at least two different points to walk along")
     run, lines = scripted_run(db, steer=args.steer, follow=follow, frames=args.frames, seed=args.seed, speed=args.speed)
     with written(args.output, check_bvh(run.motion.num_frames)) as tmp:
-        say = save_motion(run.motion, tmp, args.onto)
+        _, say = save_motion(run.motion, tmp, args.onto)
     for line in lines:
         print(printable(line))
     print(f"wrote {printable(args.output)}: {run.motion.num_frames} frames, {run.jumps} transitions{say}")

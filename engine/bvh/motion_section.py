@@ -170,8 +170,6 @@ def _build_motion(joints, ends, values, chan_start, frame_time, notes, path, bod
         for j, t in local.items():
             if j != 0:
                 offsets[j] = t[0]
-    if 0 in pos_cols and absolute:
-        offsets[0] = root[0]
     return Motion(
         names=tuple(j.name for j in joints),
         parents=parents,
@@ -187,6 +185,10 @@ def _build_motion(joints, ends, values, chan_start, frame_time, notes, path, bod
     )
 
 
+#: the root's frame 0 within this share of its OFFSET's length of OFFSET or zero, along it: no doubt
+ROOT_SURE = 0.25
+
+
 def _decide_absolute(pos_cols, values, offsets, notes) -> bool:
     """Do position channels hold absolute local offsets, or amounts added to OFFSET?
 
@@ -194,12 +196,16 @@ def _decide_absolute(pos_cols, values, offsets, notes) -> bool:
     (the root included): a joint whose frame-0 values equal its non-zero OFFSET
     votes absolute, one whose values are zero votes additive; a joint with a zero
     OFFSET says nothing (both readings agree). The majority wins, ties go to
-    absolute, and a split or a file where no joint matches either gets a warning.
+    absolute, and a split gets a warning. With no vote, each joint goes to the reading
+    its frame 0 is nearer to, with a warning; the root is measured along its OFFSET only
+    (the hips' rest position: how far the root has travelled sideways says nothing), and
+    when it alone decides and lies plainly at that height or at zero, without a warning.
     """
     if not pos_cols:
         return False
     tol = 1e-4 * max(1e-9, float(np.abs(offsets).max()))
     votes_abs = votes_add = closer_abs = closer_add = 0
+    root_sure = False
     for j, pc in pos_cols.items():
         off = offsets[j, [axis for _, axis in pc]]
         p0 = values[0, [col for col, _ in pc]]
@@ -211,10 +217,16 @@ def _decide_absolute(pos_cols, values, offsets, notes) -> bool:
             votes_abs += 1
         elif d_add <= tol:
             votes_add += 1
-        elif d_abs < d_add:
-            closer_abs += 1
         else:
-            closer_add += 1
+            if j == 0:  # a place in the world: only how far along its rest OFFSET (the hips' height) tells
+                length = float(np.linalg.norm(off))
+                along = float(p0 @ off) / length
+                d_abs, d_add = abs(along - length), abs(along)
+                root_sure = min(d_abs, d_add) <= ROOT_SURE * length
+            if d_abs < d_add:
+                closer_abs += 1
+            else:
+                closer_add += 1
     if votes_abs or votes_add:
         choice = votes_abs >= votes_add
         if votes_abs and votes_add:
@@ -226,6 +238,8 @@ def _decide_absolute(pos_cols, values, offsets, notes) -> bool:
         return choice
     if closer_abs or closer_add:
         choice = closer_abs >= closer_add
+        if root_sure and closer_abs + closer_add == 1:
+            return choice  # the root alone, plainly at its rest height (absolute) or at zero (added)
         notes.append(
             "position channels: at frame 0 they match neither OFFSET nor zero; reading them as "
             + ("absolute (closer to OFFSET)" if choice else "amounts added to OFFSET (closer to zero)")

@@ -78,7 +78,9 @@ def format_bvh(motion: Motion, orders: list[str] | None = None, keep_channels: b
     frame-0 local translation, and the joints whose translation moves carry absolute
     position channels too (frame 0 equals OFFSET, which tells our reader, and Blender
     reads them the same way). `orders` overrides each joint's Euler order; `keep_channels`
-    writes each joint's own channels (``motion_channel_layout(keep=True)``).
+    writes the motion as its own file had it, for a user's rig: each joint's own channels
+    (``motion_channel_layout(keep=True)``) and the root's own OFFSET (`offsets[0]`, which
+    Blender takes as the hips' rest position), the root positions still absolute.
     """
     if motion.num_frames == 0:
         raise ValueError("a motion with no frames cannot be written as BVH")
@@ -96,6 +98,7 @@ def format_bvh(motion: Motion, orders: list[str] | None = None, keep_channels: b
     for p, off in zip(motion.end_parents.tolist(), motion.end_offsets, strict=True):
         ends_of.setdefault(p, []).append(off)
     trans0 = motion.local_translations()[0]
+    root_offset = motion.offsets[0] if keep_channels else np.zeros(3)
     out = ["HIERARCHY"]
     f = lambda v: " ".join(f"{x:.10g}" for x in v)  # noqa: E731
 
@@ -114,7 +117,7 @@ def format_bvh(motion: Motion, orders: list[str] | None = None, keep_channels: b
             file_order.append(j)
             out.append(ind + ("ROOT " if motion.parents[j] < 0 else "JOINT ") + names[j])
             out.append(ind + "{")
-            out.append(ind + "\tOFFSET " + f(np.zeros(3) if motion.parents[j] < 0 else trans0[j]))
+            out.append(ind + "\tOFFSET " + f(root_offset if motion.parents[j] < 0 else trans0[j]))
             out.append(ind + f"\tCHANNELS {len(layout[j])} " + " ".join(layout[j]))
             stack.append(("close", j, d))
             for e in reversed(ends_of.get(j, [])):
