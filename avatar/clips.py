@@ -9,7 +9,9 @@ command (exit 1) before anything is built or written; so does having no readable
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeVar
 
 from engine.motion import Motion
 
@@ -87,6 +89,35 @@ def read_clips(prog: str, files, strict: bool) -> Clips:
         raise InputError(f"none of the {len(files)} files could be read (each is named above); nothing was built")
     tell_left_out(prog, left)
     return Clips(len(files), clips, left)
+
+
+T = TypeVar("T")
+
+
+def build_from(prog: str, read: Clips, strict: bool, build: Callable[[list | None], T]) -> tuple[T, list]:
+    """Run build(left_out) on the clips read: an engine build that lists the clips it cannot
+    convert in left_out (None when strict: the first one stops it). Returns its result and
+    the clips it took; names each clip left out on stderr. When it took none, InputError
+    (one file given: that file's reason; more: each named, then the build's own error)."""
+    from avatar.errors import InputError
+    from engine.graph.database import DatabaseError
+
+    left: list | None = None if strict else []
+    try:
+        result = build(left)
+    except DatabaseError as exc:
+        if left and read.given == 1:
+            raise InputError(f"{left[0][0]}: {left[0][1]}") from exc
+        tell_left_out(prog, left or ())
+        raise
+    gone = {name for name, _ in left or ()}
+    clips = [c for c in read.clips if c[0] not in gone]
+    if not clips and left and read.given == 1:
+        raise InputError(f"{left[0][0]}: {left[0][1]}")
+    tell_left_out(prog, left or ())
+    if not clips:
+        raise InputError(f"none of the {read.given} files could be used (each is named above); nothing was built")
+    return result, clips
 
 
 def built_from(used: int, given: int) -> str:

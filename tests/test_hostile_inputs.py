@@ -57,7 +57,7 @@ def test_absurd_frame_times_are_refused_by_the_reader(tmp_path, frame_time):
     assert info.value.line is not None
 
 
-@pytest.mark.parametrize("command", ["inspect-json", "convert", "db-create", "render", "play", "db-create-two"])
+@pytest.mark.parametrize("command", ["inspect-json", "convert", "db-create", "render", "play", "db-create-strict"])
 def test_absurd_frame_times_are_one_line_in_every_command(work, command):
     f = hs.with_frame_time(work / "ft_1e308.bvh", "1e308")
     out = work / f"ft_out_{command}"
@@ -67,10 +67,19 @@ def test_absurd_frame_times_are_one_line_in_every_command(work, command):
         "db-create": ["db", "create", f"{out}.avdb", "--base", f],
         "render": ["render", f, "-o", f"{out}.gif"],
         "play": ["play", f, "--graphics", "halfblock", "--seconds", "1"],
-        "db-create-two": ["db", "create", f"{out}.avdb", "--base", hs.XIA[0], f],
+        "db-create-strict": ["db", "create", f"{out}.avdb", "--base", hs.XIA[0], f, "--strict"],
     }[command]
     _clean(hs.run_avatar(*args), "ft_1e308.bvh", "Frame Time")
     assert not any(work.glob(f"{out.name}*"))
+
+
+def test_a_file_with_an_absurd_frame_time_is_left_out_of_a_database_by_name(work):
+    f = hs.with_frame_time(work / "ft_1e308.bvh", "1e308")
+    run = hs.run_avatar("db", "create", work / "two.avdb", "--base", hs.XIA[0], f, "-q")
+    assert run.returncode == 0 and "Traceback" not in run.stderr, run.stderr
+    (line,) = run.stderr.splitlines()
+    assert line.startswith(f"avatar db create: left out {f}: line ") and "Frame Time 1e308 s is outside" in line
+    assert "built from 1 of 2 files" in run.stdout and (work / "two.avdb").is_file()
 
 
 def test_long_frame_time_resampled_is_refused_by_its_length(work, base_db, tmp_path):

@@ -140,7 +140,7 @@ def check_database(path) -> None:
 
 
 def run_create(args) -> int:
-    from avatar.clips import read_clips
+    from avatar.clips import build_from, read_clips
     from avatar.outputs import check_outputs, written
     from avatar.progress import progress_bar
     from engine.graph import avdb, database
@@ -168,12 +168,14 @@ def run_create(args) -> int:
     scheduler = scheduler_address(args.scheduler)
     method = "exact" if scheduler and args.candidates == "auto" else args.candidates
     read = read_clips("avatar db create", args.base, args.strict)
-    left: list | None = None if args.strict else []
-    with progress_bar(f"building {os.path.basename(args.db)}", quiet=args.quiet) as bar:
-        db = database.create_database(
-            read.clips, s, progress=bar, method=method, scheduler=scheduler, seed=args.seed, left_out=left
-        )
-    clips = _converted(read, left, "avatar db create")
+
+    def build(left):
+        with progress_bar(f"building {os.path.basename(args.db)}", quiet=args.quiet) as bar:
+            return database.create_database(
+                read.clips, s, progress=bar, method=method, scheduler=scheduler, seed=args.seed, left_out=left
+            )
+
+    db, clips = build_from("avatar db create", read, args.strict, build)
     with written(args.db, check_database) as tmp:
         avdb.save_database(db, tmp)
     what = f"created with {len(clips)} {'file' if len(clips) == 1 else 'files'}"
@@ -181,19 +183,8 @@ def run_create(args) -> int:
     return 0
 
 
-def _converted(read, left, prog: str) -> list:
-    """The clips the build took: those read, less those it could not convert (named on stderr)."""
-    from avatar.clips import tell_left_out
-
-    if not left:
-        return read.clips
-    tell_left_out(prog, left)
-    gone = {name for name, _ in left}
-    return [c for c in read.clips if c[0] not in gone]
-
-
 def run_add(args) -> int:
-    from avatar.clips import read_clips
+    from avatar.clips import build_from, read_clips
     from avatar.errors import UsageError
     from avatar.outputs import same_file, written
     from avatar.progress import progress_bar
@@ -206,10 +197,12 @@ def run_add(args) -> int:
     before = database.describe_database(db)
     read = read_clips("avatar db add", args.files, args.strict)
     notes: list[str] = []
-    left: list | None = None if args.strict else []
-    with progress_bar(f"adding to {os.path.basename(args.db)}", quiet=args.quiet) as bar:
-        db = database.add_clips(db, read.clips, progress=bar, notes=notes, left_out=left)
-    clips = _converted(read, left, "avatar db add")
+
+    def build(left):
+        with progress_bar(f"adding to {os.path.basename(args.db)}", quiet=args.quiet) as bar:
+            return database.add_clips(db, read.clips, progress=bar, notes=notes, left_out=left)
+
+    db, clips = build_from("avatar db add", read, args.strict, build)
     with written(args.db, check_database) as tmp:
         avdb.save_database(db, tmp)
     what = f"added {len(clips)} {'file' if len(clips) == 1 else 'files'}"

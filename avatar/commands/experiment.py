@@ -116,7 +116,7 @@ def bvh_files(inputs, archive: str | None = None) -> list[Path]:
 
 
 def run(args) -> int:
-    from avatar.clips import built_from, read_clips, tell_left_out
+    from avatar.clips import build_from, built_from, read_clips
     from avatar.progress import progress_bar
     from engine import experiments
     from engine.graph import database
@@ -141,14 +141,17 @@ def run(args) -> int:
     except (ValueError, OSError) as exc:
         return _fail(str(exc), 2 if isinstance(exc, ValueError) else 1)
     read = read_clips(PROG, files, args.strict)
-    left = None if args.strict else list(read.left_out)
     n = len(experiments.grid(sweeps)) or 1
     print(f"{PROG}: {len(read.clips)} clips, {n} settings", file=sys.stderr)
-    try:
+
+    def build(left):
         with progress_bar("experiment", quiet=args.quiet) as bar:
-            result = experiments.run(
-                read.clips, base, sweeps, walk_frames=args.walk_frames, seed=args.seed, progress=bar, left_out=left
-            )
+            kw = dict(walk_frames=args.walk_frames, seed=args.seed, progress=bar, left_out=left)
+            return experiments.run(read.clips, base, sweeps, **kw)
+
+    try:
+        result, clips = build_from(PROG, read, args.strict, build)
+        result["left_out"] = [list(x) for x in read.left_out] + result["left_out"]  # for the report
         from engine.experiments import report
 
         index = report.write_report(result, out)
@@ -167,8 +170,7 @@ def run(args) -> int:
             f"{r['frames_in_graph']}/{r['frames']} frames in the graph; least: {printable(worst)} "
             f"{100 * r['min_source_share_in_graph']:.0f}%"
         )
-    tell_left_out(PROG, result["left_out"][len(read.left_out) :])  # those the builds could not convert
-    if result["left_out"]:
-        print(f"  {built_from(len(result['clips']), read.given)}")
+    if len(clips) < read.given:
+        print(f"  {built_from(len(clips), read.given)}")
     print(f"wrote {printable(str(index))} and {printable(str(out / 'results.json'))}")
     return 0
