@@ -97,6 +97,7 @@ class Service:
         self.rescan_wanted: str | None = None
         self.html_retry_at = 0.0
         self.thumbnails_on = settings.thumbnails
+        self.results: list[ingest.IngestResult] | None = None  # --once: every file's final result
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -104,6 +105,17 @@ class Service:
         self.stopping = True  # a flag only: safe from a signal handler
 
     def run(self) -> int:
+        """Watch until stopped (SIGINT/SIGTERM)."""
+        return self._run(once=False)
+
+    def run_once(self) -> list[ingest.IngestResult]:
+        """Bring the index up to date through the same pool of workers, then the thumbnails
+        and index.html, and return every file's result (`avatar daemon --once`)."""
+        self.results = []
+        self._run(once=True)
+        return self.results
+
+    def _run(self, once: bool) -> int:
         self.lock = archive.DaemonLock(self.root)
         try:
             try:
@@ -114,8 +126,20 @@ class Service:
                 self.conn = archive.open_index(self.root)
             for sub in ("converted", "thumbs"):
                 os.makedirs(os.path.join(self.root, archive.DATA_DIR, sub), exist_ok=True)
-            for _ in range(max(1, self.settings.workers)):
-                threading.Thread(target=self._work, daemon=True, name="ingest").start()
+            workers = [threading.Thread(target=self._work, daemon=True, name="ingest") for _ in range(self.pool)]
+            for t in workers:
+                t.start()
+            if once:
+                self._rescan("start-up")
+                self._until_idle()
+                for _ in workers:
+                    self.jobs.put(None)  # each worker's last job: close its connection and end
+                for t in workers:
+                    t.join()
+                if self.settings.thumbnails:
+                    self._thumbnails_now()
+                html.write_index(self.root, self.conn)
+                return 0
             if self.settings.thumbnails:
                 threading.Thread(target=self._thumbnails, daemon=True, name="thumbnails").start()
             self._start_observer()
@@ -164,6 +188,22 @@ class Service:
                 pass
 
     # ------------------------------------------------------------------ the loop
+
+    @property
+    def pool(self) -> int:
+        return max(1, self.settings.workers)
+
+    def _until_idle(self) -> None:
+        """--once: settle, submit and collect until no file is waiting, queued or in a worker."""
+        while not self.stopping and (len(self.tracker) or self.in_flight or not self.jobs.empty()):
+            try:
+                self._handle(self.inbox.get(timeout=self._timeout()))
+                while True:
+                    self._handle(self.inbox.get_nowait())
+            except queue.Empty:
+                pass
+            for key in self.tracker.pop_settled():
+                self._submit(key)
 
     def _loop(self) -> None:
         while not self.stopping:
@@ -238,6 +278,8 @@ class Service:
             self.in_flight.discard(msg.key)
             for r in msg.results:
                 _log_result(r)
+                if self.results is not None and r.action != "unstable":
+                    self.results.append(r)
                 if r.action not in ("ignored", "gone", "unchanged"):
                     self.debounce.changed()
                 if (
@@ -262,7 +304,7 @@ class Service:
         if todo or reason != "periodic":
             log.info("scan (%s): %d file(s) to check", reason, len(todo))
         for rel in todo:
-            self.tracker.touch(os.path.join(self.root_b, rel))
+            self.tracker.found(os.path.join(self.root_b, rel))
 
     def _submit(self, key: bytes) -> None:
         if key in self.in_flight:
@@ -289,6 +331,9 @@ class Service:
         conn = archive.open_index(self.root)
         while True:
             job = self.jobs.get()
+            if job is None:
+                conn.close()
+                return
             results = []
             try:
                 kw: dict[str, Any] = dict(conn=conn, limits=self.settings.limits, quiet=0.0)
@@ -304,6 +349,20 @@ class Service:
                     conn = archive.open_index(self.root)
             finally:
                 self.inbox.put(_Done(job.key, results))
+
+    def _thumbnails_now(self) -> None:
+        """--once: every missing thumbnail, one renderer process, after the ingests."""
+        assert self.conn is not None  # run() opened it
+        thumbs = worker.ThumbnailWorker(self.settings.limits)
+        try:
+            for e in ingest.entries_needing_thumbnails(self.conn, self.root):
+                t = ingest.make_thumbnail(e, self.root, self.conn, thumbs)
+                if not t.ok:
+                    log.info("no thumbnail for %s: %s", printable(e.path), printable(t.message[:300]))
+                    if t.message.startswith(("ImportError", "ModuleNotFoundError")):
+                        break
+        finally:
+            thumbs.close()
 
     def _thumbnails(self) -> None:
         """One thread, one renderer process: thumbnails after ingest, never in its way."""
@@ -343,34 +402,7 @@ def run_daemon(archive_root: str | os.PathLike, settings: Settings = Settings())
 
 
 def run_once(archive_root: str | os.PathLike, settings: Settings = Settings()) -> list[ingest.IngestResult]:
-    """`avatar daemon ARCHIVE --once`: reconcile the index with the folder, write index.html, return."""
-    root = os.path.abspath(os.fspath(archive_root))
-    lock = archive.DaemonLock(root)
-    try:
-        conn = archive.open_index(root)
-        try:
-            results = []
-            for rel in ingest.paths_needing_ingest(root, conn):
-                for _ in range(3):  # a file still being written: wait for it again
-                    r = ingest.ingest_file(rel, root, conn=conn, limits=settings.limits, quiet=settings.quiet)
-                    if r.action != "unstable":
-                        break
-                _log_result(r)
-                results.append(r)
-            if settings.thumbnails:
-                thumbs = worker.ThumbnailWorker(settings.limits)
-                try:
-                    for e in ingest.entries_needing_thumbnails(conn, root):
-                        t = ingest.make_thumbnail(e, root, conn, thumbs)
-                        if not t.ok:
-                            log.info("no thumbnail for %s: %s", printable(e.path), printable(t.message[:300]))
-                            if t.message.startswith(("ImportError", "ModuleNotFoundError")):
-                                break
-                finally:
-                    thumbs.close()
-            html.write_index(root, conn)
-            return results
-        finally:
-            conn.close()
-    finally:
-        lock.release()
+    """`avatar daemon ARCHIVE --once`: reconcile the index with the folder through the pool of
+    workers (files at rest longer than the quiet period go in at once), write the thumbnails
+    and index.html, return every file's result."""
+    return Service(archive_root, settings).run_once()

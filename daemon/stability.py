@@ -44,9 +44,11 @@ class StabilityTracker(Generic[PathT]):
         quiet: float = DEFAULT_QUIET,
         clock: Clock = time.monotonic,
         stat: Callable[[PathT], Signature | None] = signature_of,
+        wall: Clock = time.time,
     ):
         self.quiet = quiet
         self.clock = clock
+        self.wall = wall  # the clock file mtimes are on
         self.stat: Callable[[PathT], Signature | None] = stat
         self._seen: dict[PathT, tuple[Signature | None, float]] = {}
 
@@ -63,6 +65,16 @@ class StabilityTracker(Generic[PathT]):
         if path in self._seen and self._seen[path][0] == sig:
             return
         self._seen[path] = (sig, self.clock())
+
+    def found(self, path: PathT) -> None:
+        """A scan found `path` (nothing told us it changed): as `touch`, but a file whose mtime
+        is already older than the quiet period has been still that long, so it is settled now
+        (and so is an entry whose file is gone)."""
+        sig = self.stat(path)
+        if path in self._seen and self._seen[path][0] == sig:
+            return
+        still = float("inf") if sig is None else self.wall() - sig.mtime_ns / 1e9
+        self._seen[path] = (sig, self.clock() - (self.quiet if still >= self.quiet else 0.0))
 
     def closed(self, path: PathT, quiet: float) -> None:
         """The writer closed `path` (inotify IN_CLOSE_WRITE): a shorter quiet period will do.

@@ -287,6 +287,41 @@ def test_kill_9_during_an_ingest_then_restart_catches_up(tmp_path, daemons):
     assert d2.stop(signal.SIGINT) == 0
 
 
+def _clips_at_rest(root: Path, n: int) -> set[str]:
+    """n small clips (60 frames, each its own content) last changed two hours ago."""
+    m = engine.load_bvh(sample_files()[0]).slice(0, 60)
+    (root / "many").mkdir(parents=True)
+    when = time.time() - 7200
+    for i in range(n):
+        p = root / "many" / f"{i:02d}.bvh"
+        engine.save_bvh(m.replace(root=m.root + [0.01 * i, 0, 0]), p)
+        os.utime(p, (when, when))
+    return {f"many/{i:02d}.bvh" for i in range(n)}
+
+
+def test_files_at_rest_go_in_at_once_in_once_mode_and_at_start_up(tmp_path, daemons):
+    """A file unchanged for longer than the quiet period is stable already: with an hour's quiet
+    period, --once (through the pool) and a starting daemon's scan still ingest them all now."""
+    root = tmp_path / "once"
+    expected = _clips_at_rest(root, 6)
+    once = subprocess.run(
+        [sys.executable, "-m", "avatar", "daemon", str(root), "--once", "--quiet", "3600", "--no-thumbnails"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert once.returncode == 0, once.stderr
+    assert "6 file(s) checked, 0 with errors" in once.stderr
+    assert settled(root, expected) and {e.status for e in entries(root).values()} == {"ok"}
+    check_consistent(root)
+    live = tmp_path / "live"
+    expected = _clips_at_rest(live, 6)
+    d = daemons(live, "--quiet", "3600", "--no-thumbnails")
+    wait_for(lambda: settled(live, expected), 60, d.text)
+    assert d.stop() == 0
+
+
 def test_a_second_daemon_refuses_and_once_mode_indexes_files_dropped_while_stopped(tmp_path, daemons):
     root = tmp_path / "archive"
     (root / "walk").mkdir(parents=True)

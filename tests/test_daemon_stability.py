@@ -96,3 +96,27 @@ def test_debouncer_waits_for_a_pause_but_not_forever():
 )
 def test_candidate_names(name, ok):
     assert ingest.is_candidate(name) is ok
+
+
+def test_a_file_a_scan_finds_at_rest_is_settled_at_once(tmp_path):
+    import os
+
+    clock = Clock()
+    wall = 1_800_000_000.0
+    old, new = tmp_path / "old.bvh", tmp_path / "new.bvh"
+    old.write_bytes(b"HIER")
+    new.write_bytes(b"HIER")
+    os.utime(old, (wall - 0.6, wall - 0.6))  # unchanged for longer than the quiet period
+    os.utime(new, (wall - 0.2, wall - 0.2))  # written a moment ago: it may still be growing
+    t = stability.StabilityTracker(quiet=0.5, clock=clock, wall=lambda: wall)
+    t.found(str(old))
+    t.found(str(new))
+    t.found(str(tmp_path / "gone.bvh"))  # an entry whose file was deleted: nothing to wait for
+    assert sorted(t.pop_settled()) == [str(tmp_path / "gone.bvh"), str(old)]
+    clock.t += 0.49
+    assert t.pop_settled() == []
+    clock.t += 0.02
+    assert t.pop_settled() == [str(new)]
+    # an event (not a scan) always waits: the writer may not be done, whatever the mtime says
+    t.touch(str(old))
+    assert t.pop_settled() == []
