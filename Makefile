@@ -10,7 +10,9 @@ export COLORTERM ?= truecolor
 ARGS ?=
 run:
 	@scripts/setup.sh run
-	@$(VENV)/bin/avatar tui archive $(ARGS)
+	@$(VENV)/bin/avatar tui archive $(ARGS); status=$$?; \
+	  echo "make run: the avatar command is $(VENV)/bin/avatar (or first: . $(VENV)/bin/activate, then just avatar)"; \
+	  exit $$status
 
 ## make check: lint, formatting, layer contracts and types (docs/developing.md); all of them
 ## run, and it fails if any failed. pre-commit runs the first three on each commit.

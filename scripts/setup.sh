@@ -64,5 +64,5 @@ if [[ ! -f $stamp || $(cat "$stamp") != "$want" ]]; then
   step "installing avatar and its dependencies (numpy, scipy, Textual, pyrender...; pip)" \
     "$VENV/bin/python" -m pip install -q -e ".$extra"
   echo "$want" > "$stamp"
-  echo "setup: ready (pip's log: $log)"
+  echo "setup: ready (pip's log: $log); the avatar command is $VENV/bin/avatar (or . $VENV/bin/activate first)"
 fi

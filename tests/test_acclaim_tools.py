@@ -38,7 +38,7 @@ def test_inspect_and_convert_take_an_amc_with_its_asf(tmp_path):
     out = tmp_path / "01_01.max.bvh"
     r = _avatar("convert", corpus_file(AMC), out, "--asf", corpus_file(ASF), "--report")
     assert r.returncode == 0, r.stderr
-    assert "(cmu-asf)" in r.stdout and "lhumerus -> LeftArm" in r.stdout
+    assert "joints mapped (cmu-asf; units: " in r.stdout and "lhumerus -> LeftArm" in r.stdout
     m = engine.load_bvh(out)
     assert m.names[0] == "Hips" and m.num_frames == 2751
 

@@ -65,9 +65,18 @@ def test_an_added_clip_with_a_flipping_joint_changes_the_weights_exactly_as_crea
     notes: list[str] = []
     grown = database.add_clips(first, order[4:], notes=notes)
     assert grown.weights[thumbs].tolist() == [0.0, 0.0]
-    assert notes[0] == "every distance was computed again: an added clip has a flipping joint, now weighted 0"
+    assert notes[0] == (
+        "every distance was computed again: an added clip has a joint that jumps between frames, now left out of the "
+        "comparison"
+    )
     assert_same_database(database.create_database(order, s), grown)
-    assert grown.warnings == ("joint LeftHandThumb1 flips: weight 0", "joint RightHandThumb1 flips: weight 0")
+    assert grown.warnings == (database.flip_note("LeftHandThumb1"), database.flip_note("RightHandThumb1"))
+    assert grown.warnings[0].startswith(
+        "joint LeftHandThumb1 jumps by more than 90 degrees from one frame to the next in these clips"
+    ) and grown.warnings[0].endswith(
+        "it is left out of the frame comparison, so that it cannot hide good transitions; "
+        "the motion still shows it as captured"
+    )
 
 
 def stem(name: str) -> str:

@@ -90,6 +90,13 @@ def save_npz(motion, path) -> None:
     )
 
 
+def _unit_words(report) -> str:
+    """The detected unit, for the summary line, when it is not metres (information, not a warning)."""
+    if report.unit in ("m", "?"):
+        return ""
+    return f"; units: {report.unit}, {report.scale:.4g} m each"
+
+
 def format_report(report, source_names) -> list[str]:
     from engine.text import printable
 
@@ -155,7 +162,8 @@ def convert_one(args, src_path: str, out_path: str) -> list[str]:
         names.append(str(npz_path(out_path)))
     lines = [
         f"{printable(src_path)} -> {printable(', '.join(names))}: {len(report.mapping)} of {src.num_joints} joints "
-        f"mapped ({report.convention}), {out.num_frames} frames at {out.fps:.4g} fps, {out.num_joints} joints"
+        f"mapped ({report.convention}{_unit_words(report)}), {out.num_frames} frames at {out.fps:.4g} fps, "
+        f"{out.num_joints} joints"
     ]
     if args.report:
         lines += format_report(report, src.names)

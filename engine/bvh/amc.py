@@ -328,6 +328,13 @@ def load_motion(path: str | os.PathLike, asf: str | os.PathLike | None = None, f
     """A motion file by its suffix: BVH, or an AMC with its ASF (`asf`, else found by
     ``asf_for_amc``) at `fps` (default 120; a BVH states its own frame rate).
     Raises BvhError/AcclaimError (file and line)."""
+    if Path(path).suffix.lower() == ".asf":  # a skeleton only: the motion is in its .amc files
+        raise AcclaimError(
+            path,
+            None,
+            "an ASF file is a skeleton and holds no motion: give the motion's .amc file instead "
+            f"(with --asf {Path(path).name} when this skeleton is not beside it)",
+        )
     if Path(path).suffix.lower() != ".amc":
         if asf is not None:
             raise AcclaimError(path, None, "an ASF skeleton goes with an AMC file, not with this one")

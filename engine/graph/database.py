@@ -278,8 +278,17 @@ def _flipped(db: Database) -> set[str]:
     return {db.names[j] for j in np.flatnonzero((w > 0) & (db.weights == 0))}
 
 
+def flip_note(joint: str) -> str:
+    """What a flipping joint (engine.graph.cleanup) means for the person building the database."""
+    return (
+        f"joint {joint} jumps by more than 90 degrees from one frame to the next in these clips (as joints that were "
+        "never captured, like CMU's thumbs, do): it is left out of the frame comparison, so that it cannot hide good "
+        "transitions; the motion still shows it as captured"
+    )
+
+
 def _warnings(flips: set[str], notes: list[str]) -> tuple[str, ...]:
-    return tuple(f"joint {n} flips: weight 0" for n in sorted(flips)) + tuple(notes)
+    return tuple(flip_note(n) for n in sorted(flips)) + tuple(notes)
 
 
 def _resolve_sigma(s: Settings, X: np.ndarray, starts: np.ndarray) -> tuple[float, bool]:
@@ -477,7 +486,7 @@ def add_clips(
         return db
     all_flips = _flipped(db) | set(flips)
     weights = _weights(db.names, s, all_flips)
-    old_notes = [w for w in db.warnings if not w.startswith("joint ")]
+    old_notes = [w for w in db.warnings if not w.startswith("joint ")]  # flip notes, made again below
     warnings = _warnings(all_flips, old_notes + clip_notes)
     rot, root, starts = _stack(db, rows)
     same_weights = np.array_equal(weights, db.weights)
@@ -493,7 +502,11 @@ def add_clips(
             notes.append(f"only the distances that involve the new frames were computed (sigma stays {sigma:.4g})")
         return _append(dataclasses.replace(db, warnings=warnings), rows, progress, X)
     if notes is not None:
-        why = [] if same_weights else ["an added clip has a flipping joint, now weighted 0"]
+        why = (
+            []
+            if same_weights
+            else ["an added clip has a joint that jumps between frames, now left out of the comparison"]
+        )
         if sigma != s.sigma:
             why.append(
                 f"sigma changed from {s.sigma:.4g} to {sigma:.4g} (sigma_factor x the mean distance of all clips)"

@@ -194,6 +194,5 @@ def _units(rest, trest, ix: dict, tix: dict, sk: Skeleton, notes: list[str]) -> 
             "ratio"
         )
         unit, scale = "?", root_scale
-    elif unit != "m":
-        notes.append(f"units look like {unit} ({scale:.6g} m per unit)")
+    # a unit that fits is information, not a warning: MappingReport.unit and .scale carry it
     return unit, scale, root_scale
