@@ -30,11 +30,13 @@ from daemon_latency import indexed, wait_until  # noqa: E402
 from daemon.service import default_workers  # noqa: E402
 
 
-def run(files, workers: int | None) -> float:
+def run(files, workers: int | None, *options: str) -> float:
+    """Seconds a live daemon (with these options) takes from the first write of `files` into
+    its archive until every one is final in the index and in index.html."""
     tmp = Path(tempfile.mkdtemp(prefix="avatar-pool-"))
     root = tmp / "archive"
     (root / "many").mkdir(parents=True)
-    cmd = [sys.executable, "-m", "avatar", "daemon", str(root)]
+    cmd = [sys.executable, "-m", "avatar", "daemon", str(root), *options]
     if workers is not None:
         cmd += ["--workers", str(workers)]
     with open(tmp / "daemon.log", "w") as log:
@@ -45,7 +47,7 @@ def run(files, workers: int | None) -> float:
         for name, data in files:
             with open(root / name, "wb") as fh:
                 fh.write(data)
-        t1 = wait_until(lambda: indexed(root, {n for n, _ in files}), 1800, 0.2)
+        t1 = wait_until(lambda: indexed(root, {n for n, _ in files}), 3600, 0.2)
         return t1 - t0
     finally:
         proc.terminate()
