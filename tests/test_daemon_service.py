@@ -309,7 +309,7 @@ def test_files_at_rest_go_in_at_once_in_once_mode_and_at_start_up(tmp_path, daem
         cwd=ROOT,
         capture_output=True,
         text=True,
-        timeout=600,  # generous for a loaded machine, and still far below the hour a wait would take
+        timeout=240,  # generous for a loaded machine, and far below the hour a wait would take
     )
     assert once.returncode == 0, once.stderr
     assert "6 file(s) checked, 0 with errors" in once.stderr
@@ -318,7 +318,7 @@ def test_files_at_rest_go_in_at_once_in_once_mode_and_at_start_up(tmp_path, daem
     live = tmp_path / "live"
     expected = _clips_at_rest(live, 6)
     d = daemons(live, "--quiet", "3600", "--no-thumbnails")
-    wait_for(lambda: settled(live, expected), 600, d.text)
+    wait_for(lambda: settled(live, expected), 240, d.text)
     assert d.stop() == 0
 
 
