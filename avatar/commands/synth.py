@@ -98,22 +98,24 @@ def add_parser(sub) -> None:
     p.set_defaults(run=run)
 
 
-def save_motion(motion, output: str | os.PathLike[str], rig_path: str | None, name: str | None = None) -> str:
+def save_motion(
+    motion, output: str | os.PathLike[str], rig_path: str | None, name: str | None = None
+) -> tuple[int, str]:
     """Write `motion` (maximal skeleton) to `output` in the format its name asks for (BVH,
-    glTF, FBX: engine.export.formats), on the rig of `rig_path` when given; returns what to
-    add to the summary line. The rig's errors are BvhError/ConversionError."""
+    glTF, FBX: engine.export.formats), on the rig of `rig_path` when given; returns the joints
+    written and what to add to the summary line. The rig's errors are BvhError/ConversionError."""
     import engine
     from engine.export.formats import save_motion as save_as
 
     if rig_path is None:
         save_as(motion, output, name=name)
-        return ""
+        return motion.num_joints, ""
     from engine.retarget.rig import onto
     from engine.text import printable
 
     out, report = onto(motion, engine.load_bvh(rig_path))
     save_as(out, output, name=name, rig=report.rig)
-    return (
+    return out.num_joints, (
         f", on the rig {printable(str(rig_path))} ({report.rig.convention}: {len(report.rig.mapping)} of "
         f"{out.num_joints} joints driven, {len(report.kept)} at rest)"
     )
@@ -198,9 +200,9 @@ def run(args) -> int:
     path = synthesis.random_walk(db, args.frames, args.seed, args.start, args.min_dwell)
     motion = synthesis.render_path(db, path)
     with written(args.output, check_written(args.output, motion.num_frames)) as tmp:
-        say = save_motion(motion, tmp, args.onto, name=_stem(args.output))
+        joints, say = save_motion(motion, tmp, args.onto, name=_stem(args.output))
     jumps = int((path[1:] != path[:-1] + 1).sum())
-    print(f"wrote {printable(args.output)}: {len(path)} frames, {motion.num_joints} joints, {jumps} transitions{say}")
+    print(f"wrote {printable(args.output)}: {len(path)} frames, {joints} joints, {jumps} transitions{say}")
     publish(args.output, args.publish)
     _write_provenance(args, db, path)
     return 0
@@ -261,7 +263,7 @@ def _run_scene(args, db) -> int:
         raise SceneError(f"{where}: {exc}") from None
     run = walk.run
     with written(args.output, check_written(args.output, run.motion.num_frames)) as tmp:
-        say = save_motion(run.motion, tmp, args.onto, name=_stem(args.output))
+        _, say = save_motion(run.motion, tmp, args.onto, name=_stem(args.output))
     for line in lines:
         print(printable(line))
     print(f"wrote {printable(args.output)}: {run.motion.num_frames} frames, {run.jumps} transitions{say}")
@@ -294,7 +296,7 @@ def _run_script(args, db) -> int:
 
     r = script.play_script(db, args.script, seed=args.seed)
     with written(args.output, check_written(args.output, r.motion.num_frames)) as tmp:
-        say = save_motion(r.motion, tmp, args.onto, name=_stem(args.output))
+        _, say = save_motion(r.motion, tmp, args.onto, name=_stem(args.output))
     jumps = int((r.path[1:] != r.path[:-1] + 1).sum())
     fps = db.settings.fps
     print(
@@ -318,7 +320,7 @@ def _run_steering(args, db) -> int:
         db, steer=args.steer, follow=follow, frames=args.frames, seed=args.seed, speed=args.speed, script=args.script
     )
     with written(args.output, check_written(args.output, run.motion.num_frames)) as tmp:
-        say = save_motion(run.motion, tmp, args.onto, name=_stem(args.output))
+        _, say = save_motion(run.motion, tmp, args.onto, name=_stem(args.output))
     for line in lines:
         print(printable(line))
     print(f"wrote {printable(args.output)}: {run.motion.num_frames} frames, {run.jumps} transitions{say}")

@@ -338,8 +338,17 @@ def _flipped(db: Database) -> set[str]:
     return {db.names[j] for j in np.flatnonzero((w > 0) & (db.weights == 0))}
 
 
+def flip_note(joint: str) -> str:
+    """What a flipping joint (engine.graph.cleanup) means for the person building the database."""
+    return (
+        f"joint {joint} jumps by more than 90 degrees from one frame to the next in these clips (as joints that were "
+        "never captured, like CMU's thumbs, do): it is left out of the frame comparison, so that it cannot hide good "
+        "transitions; the motion still shows it as captured"
+    )
+
+
 def _warnings(flips: set[str], notes: list[str]) -> tuple[str, ...]:
-    return tuple(f"joint {n} flips: weight 0" for n in sorted(flips)) + tuple(notes)
+    return tuple(flip_note(n) for n in sorted(flips)) + tuple(notes)
 
 
 def _resolve_sigma(s: Settings, X: np.ndarray, starts: np.ndarray) -> tuple[float, bool]:
@@ -444,11 +453,16 @@ def _row_labels(
     return out
 
 
+#: clips a build left out: (name, why), filled in when a caller asks for the build to go on without them
+LeftOut = list[tuple[str, str]]
+
+
 def _prepare_all(
     clips: list[tuple[str, Motion]],
     settings: Settings,
     progress: Progress | None = None,
     labels: ClipLabels | None = None,
+    left_out: LeftOut | None = None,
 ) -> tuple[list[_Row], set[str], list[str]]:
     rows: list[_Row] = []
     flips: set[str] = set()
@@ -459,7 +473,10 @@ def _prepare_all(
         try:
             segs, f = prepare_clip(motion, settings)
         except ValueError as exc:  # engine.ConversionError: not a humanoid we can convert
-            raise DatabaseError(name, f"cannot add this clip: {exc}") from exc
+            if left_out is None:
+                raise DatabaseError(name, f"cannot add this clip: {exc}") from exc
+            left_out.append((name, f"cannot add this clip: {exc}"))
+            continue
         flips.update(f)
         ranges = (labels or {}).get(name, ())
         for k, (m, rng) in enumerate(segs):
@@ -482,6 +499,7 @@ def create_database(
     scheduler: str | None = None,
     seed: int = 0,
     labels: ClipLabels | None = None,
+    left_out: LeftOut | None = None,
 ) -> Database:
     """A database from clips (a Motion, or a list of (name, Motion)); the first fixes the skeleton.
     Frames carry their clip's category (engine.labels.category) and the ranges `labels`
@@ -491,14 +509,16 @@ def create_database(
     thread); an exception raised from it stops the build and propagates (a cancel).
     method: how transitions are found, "exact", "ann" or "auto" (engine.graph.candidates);
     scheduler: a Dask scheduler address for an exact build on a cluster; seed: ANN's seed.
-    A max_per_frame of -1 is the default cap for the database's size (Database.graph)."""
+    A max_per_frame of -1 is the default cap for the database's size (Database.graph).
+    left_out: if given, a clip that cannot be converted is listed there (name, why) and the build
+    goes on without it; otherwise it stops the build (DatabaseError naming the clip)."""
     settings = settings or Settings()
     if method not in candidates.METHODS:
         raise ValueError(f"candidates must be one of {', '.join(candidates.METHODS)}, not {method!r}")
     if method == "ann" and scheduler:
         raise ValueError("a Dask scheduler runs exact builds: use --candidates exact with --scheduler")
     clips = [(name, base)] if isinstance(base, Motion) else list(base)
-    rows, flips, notes = _prepare_all(clips, settings, progress, labels)
+    rows, flips, notes = _prepare_all(clips, settings, progress, labels, left_out)
     if not rows:
         raise DatabaseError(None, "the clips have no usable frames")
     m0 = rows[0].motion
@@ -541,6 +561,7 @@ def add_clips(
     progress: Progress | None = None,
     notes: list[str] | None = None,
     labels: ClipLabels | None = None,
+    left_out: LeftOut | None = None,
 ) -> Database:
     """The database `create_database` would build from db's clips and these: [(name, Motion)]
     (labels: as for create_database; the database's bridges are dropped: find them again).
@@ -549,9 +570,9 @@ def add_clips(
     pairs that touch the new frames are computed. sigma changes when it is derived from the
     clips (the rotations metric's sigma_factor x mean distance), and the weights when an added
     clip has a flipping joint that counted so far; then every distance is computed again.
-    notes, if given, gets a plain-words line saying which happened. progress: as for create."""
+    notes, if given, gets a plain-words line saying which happened. progress, left_out: as for create."""
     s = db.settings
-    rows, flips, clip_notes = _prepare_all(list(clips), s, progress, labels)
+    rows, flips, clip_notes = _prepare_all(list(clips), s, progress, labels, left_out)
     db = drop_bridges(db)
     for label, m, *_ in rows:
         if tuple(m.names) != db.names or not np.array_equal(m.parents, db.parents):
@@ -562,7 +583,7 @@ def add_clips(
         return db
     all_flips = _flipped(db) | set(flips)
     weights = _weights(db.names, s, all_flips)
-    old_notes = [w for w in db.warnings if not w.startswith("joint ")]
+    old_notes = [w for w in db.warnings if not w.startswith("joint ")]  # flip notes, made again below
     warnings = _warnings(all_flips, old_notes + clip_notes)
     rot, root, starts = _stack(db, rows)
     same_weights = np.array_equal(weights, db.weights)
@@ -578,7 +599,11 @@ def add_clips(
             notes.append(f"only the distances that involve the new frames were computed (sigma stays {sigma:.4g})")
         return _append(dataclasses.replace(db, warnings=warnings), rows, progress, X)
     if notes is not None:
-        why = [] if same_weights else ["an added clip has a flipping joint, now weighted 0"]
+        why = (
+            []
+            if same_weights
+            else ["an added clip has a joint that jumps between frames, now left out of the comparison"]
+        )
         if sigma != s.sigma:
             why.append(
                 f"sigma changed from {s.sigma:.4g} to {sigma:.4g} (sigma_factor x the mean distance of all clips)"
