@@ -21,6 +21,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from avatar.errors import OutputError, UsageError, os_error_words
+from engine.errors import AvatarError
 
 
 def same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
@@ -78,6 +79,11 @@ def written(path: str | os.PathLike, check: Callable[[Path], object] | None = No
             yield tmp
         except OSError as exc:
             raise OutputError(path, _why(exc)) from None
+        except AvatarError as exc:  # e.g. a database refused before it is written: about `path`, not tmp
+            if str(tmp) not in str(exc):
+                raise
+            why = str(exc).replace(f"{tmp}: ", "").replace(str(tmp), str(path))
+            raise OutputError(path, why) from None
         if check is not None:
             try:
                 check(tmp)

@@ -170,11 +170,16 @@ def run_create(args) -> int:
     scheduler = scheduler_address(args.scheduler)
     method = "exact" if scheduler and args.candidates == "auto" else args.candidates
     clips = _clips(args.base)
+    notes: list[str] = []
+    copies: dict[int, str] = {}
     with progress_bar(f"building {os.path.basename(args.db)}", quiet=args.quiet) as bar:
-        db = database.create_database(clips, s, progress=bar, method=method, scheduler=scheduler, seed=args.seed)
+        db = database.create_database(
+            clips, s, progress=bar, method=method, scheduler=scheduler, seed=args.seed, notes=notes, duplicates=copies
+        )
     with written(args.db, check_database) as tmp:
         avdb.save_database(db, tmp)
-    _print_summary(args.db, db, clips, f"created with {len(clips)} {'file' if len(clips) == 1 else 'files'}")
+    what = f"created with {len(clips)} {'file' if len(clips) == 1 else 'files'}"
+    _print_summary(args.db, db, _taken(clips, copies), what, notes)
     return 0
 
 
@@ -191,12 +196,19 @@ def run_add(args) -> int:
     before = database.describe_database(db)
     clips = _clips(args.files)
     notes: list[str] = []
+    copies: dict[int, str] = {}
     with progress_bar(f"adding to {os.path.basename(args.db)}", quiet=args.quiet) as bar:
-        db = database.add_clips(db, clips, progress=bar, notes=notes)
+        db = database.add_clips(db, clips, progress=bar, notes=notes, duplicates=copies)
     with written(args.db, check_database) as tmp:
         avdb.save_database(db, tmp)
-    _print_summary(args.db, db, clips, f"added {len(clips)} {'file' if len(clips) == 1 else 'files'}", notes, before)
+    what = f"added {len(clips) - len(copies)} {'file' if len(clips) - len(copies) == 1 else 'files'}"
+    _print_summary(args.db, db, _taken(clips, copies), what, notes, before)
     return 0
+
+
+def _taken(clips, copies: dict[int, str]):
+    """The clips that went in: those not left out as copies of another (their notes say so)."""
+    return [c for n, c in enumerate(clips) if n not in copies]
 
 
 def summary_lines(d: dict, clips=(), what: str = "", notes=(), before: dict | None = None) -> list[str]:

@@ -33,7 +33,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from . import motion_graph
-from .distances import augment, blas_threads, clip_layout, nonzero_2d
+from .distances import augment, blas_threads, clip_layout, gemm_distances, nonzero_2d
 from .pruning import Candidates, cap_per_frame
 
 METHODS = ("exact", "ann", "auto")
@@ -155,7 +155,7 @@ def block_minima(L, R, rows, cols, first, last, dmax, per_frame=0):
     rx, cx = _with_clip_neighbours(rows, first, last), _with_clip_neighbours(cols, first, last)
     ra, r_at = _runs_apart(rx, first, F)
     ca, c_at = _runs_apart(cx, first, F)
-    E = L[np.minimum(ra, F - 1)] @ R[np.minimum(ca, F - 1)].T
+    E = gemm_distances(L[np.minimum(ra, F - 1)], R[np.minimum(ca, F - 1)])
     E[ra == F] = np.inf
     E[:, ca == F] = np.inf
     H = np.minimum(E[:, :-2], E[:, 1:-1])

@@ -20,6 +20,8 @@ from pathlib import PurePath
 
 import numpy as np
 
+from .distances import augment, gemm_distances
+
 #: A clip is "few" when less than this share of its frames is in the graph.
 FEW = 0.5
 #: At most this many frame pairs are measured to say how far a left-out clip is from the others.
@@ -44,14 +46,12 @@ def _closest_ratio(db, c: int) -> float:
     other[a:b] = False
     if not other.any() or b <= a:
         return float("inf")
-    Y = X[other]
-    y2 = (Y * Y).sum(1)
+    L, R = augment(X)
+    Y = R[other]
     best = np.inf
     for r in range(a, b, 512):
-        A = X[r : min(r + 512, b)]
-        S = (A * A).sum(1)[:, None] + y2[None, :] - np.float32(2.0) * (A @ Y.T)
-        best = min(best, float(S.min()))
-    return max(best, 0.0) / dmax if dmax > 0 else float("inf")
+        best = min(best, float(gemm_distances(L[r : min(r + 512, b)], Y).min()))
+    return best / dmax if dmax > 0 else float("inf")
 
 
 def clip_coverage(db, few: float = FEW) -> list[dict]:

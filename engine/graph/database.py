@@ -13,6 +13,7 @@ inconsistent file; nothing in a file is ever executed.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -357,9 +358,16 @@ _Row = tuple[str, Motion, tuple[int, int]]
 
 
 def _prepare_all(
-    clips: list[tuple[str, Motion]], settings: Settings, progress: Progress | None = None
-) -> tuple[list[_Row], set[str], list[str]]:
+    clips: list[tuple[str, Motion]],
+    settings: Settings,
+    progress: Progress | None = None,
+    existing: Database | None = None,
+    duplicates: dict[int, str] | None = None,
+) -> tuple[list[_Row], set[str], list[str], list[str]]:
+    """The clips prepared (prepare_clip) as rows, the joints that flip, notes to keep on the
+    database (clips that walk in place), and notes on copies left out (`_once`)."""
     rows: list[_Row] = []
+    owner: list[int] = []
     flips: set[str] = set()
     notes: list[str] = []
     for n, (name, motion) in enumerate(clips):
@@ -377,7 +385,47 @@ def _prepare_all(
                 if note:
                     notes.append(note)
             rows.append((label, m, rng))
-    return rows, flips, notes
+            owner.append(n)
+    copies: list[str] = []
+    rows, owner = _once(rows, owner, existing, copies)
+    if duplicates is not None:
+        kept = set(owner)
+        duplicates.update({n: name for n, (name, _) in enumerate(clips) if n not in kept})
+    return rows, flips, notes, copies
+
+
+def _content(rotations: np.ndarray, root: np.ndarray) -> tuple[int, str]:
+    """A clip's frames as a key: (frames, SHA-256 of its rotations and root positions)."""
+    h = hashlib.sha256()
+    for a in (rotations, root):
+        h.update(np.ascontiguousarray(a, dtype=np.float64).reshape(-1).view(np.uint8).data)
+    return len(rotations), h.hexdigest()
+
+
+def _once(rows: list[_Row], owner: list[int], db: Database | None, notes: list[str]) -> tuple[list[_Row], list[int]]:
+    """Rows whose frames are identical to those of an earlier row, or of a clip already in db,
+    go in once: the copies are left out, each with a note (a copy would only add transitions
+    of distance 0 between the same frames). Prepared frames are compared, so the same file
+    given twice, a copy under another name and a clip that is already in db all count."""
+    lengths = {m.num_frames for _, m, _ in rows}
+    held: dict[tuple[int, str], str] = {}
+    if db is not None:
+        for c, name in enumerate(db.clip_names):
+            a, b = int(db.starts[c]), int(db.starts[c + 1])
+            if b - a in lengths:
+                held.setdefault(_content(db.rotations[a:b], db.root[a:b]), f"{name}, already in the database")
+    out, out_owner = [], []
+    for row, n in zip(rows, owner, strict=True):
+        label, m, _ = row
+        key = _content(m.rotations, m.root)
+        if key in held:
+            same = "is given twice" if held[key] == label else f"has the same frames as {held[key]}"
+            notes.append(f"clip {label} {same}: it went in once")
+            continue
+        held[key] = label
+        out.append(row)
+        out_owner.append(n)
+    return out, out_owner
 
 
 def create_database(
@@ -388,6 +436,8 @@ def create_database(
     method: str = "exact",
     scheduler: str | None = None,
     seed: int = 0,
+    notes: list[str] | None = None,
+    duplicates: dict[int, str] | None = None,
 ) -> Database:
     """A database from clips (a Motion, or a list of (name, Motion)); the first fixes the skeleton.
 
@@ -395,18 +445,22 @@ def create_database(
     thread); an exception raised from it stops the build and propagates (a cancel).
     method: how transitions are found, "exact", "ann" or "auto" (engine.graph.candidates);
     scheduler: a Dask scheduler address for an exact build on a cluster; seed: ANN's seed.
-    A max_per_frame of -1 is the default cap for the database's size (Database.graph)."""
+    A max_per_frame of -1 is the default cap for the database's size (Database.graph).
+    A clip whose frames are identical to an earlier clip's goes in once: notes, if given, gets
+    a line for each copy left out, and duplicates {index in clips: name} the clips left out."""
     settings = settings or Settings()
     if method not in candidates.METHODS:
         raise ValueError(f"candidates must be one of {', '.join(candidates.METHODS)}, not {method!r}")
     if method == "ann" and scheduler:
         raise ValueError("a Dask scheduler runs exact builds: use --candidates exact with --scheduler")
     clips = [(name, base)] if isinstance(base, Motion) else list(base)
-    rows, flips, notes = _prepare_all(clips, settings, progress)
+    rows, flips, kept_notes, copies = _prepare_all(clips, settings, progress, duplicates=duplicates)
+    if notes is not None:
+        notes.extend(copies)
     if not rows:
         raise DatabaseError(None, "the clips have no usable frames")
     m0 = rows[0][1]
-    empty = _empty(settings, m0, _weights(m0.names, settings, flips), _warnings(flips, notes))
+    empty = _empty(settings, m0, _weights(m0.names, settings, flips), _warnings(flips, kept_notes))
     rot, root, starts = _stack(empty, rows)
     settings = dataclasses.replace(settings, candidates=candidates.resolve_method(method, int(starts[-1])))
     X = _features(rot, root, starts, settings, empty.weights, m0.offsets, m0.parents)
@@ -444,6 +498,7 @@ def add_clips(
     clips: Iterable[tuple[str, Motion]],
     progress: Progress | None = None,
     notes: list[str] | None = None,
+    duplicates: dict[int, str] | None = None,
 ) -> Database:
     """The database `create_database` would build from db's clips and these: [(name, Motion)].
 
@@ -451,9 +506,13 @@ def add_clips(
     pairs that touch the new frames are computed. sigma changes when it is derived from the
     clips (the rotations metric's sigma_factor x mean distance), and the weights when an added
     clip has a flipping joint that counted so far; then every distance is computed again.
-    notes, if given, gets a plain-words line saying which happened. progress: as for create."""
+    notes, if given, gets a plain-words line saying which happened. progress: as for create.
+    A clip whose frames are identical to a clip already in db (or to an earlier one of these)
+    goes in once, as for create (notes and duplicates)."""
     s = db.settings
-    rows, flips, clip_notes = _prepare_all(list(clips), s, progress)
+    rows, flips, clip_notes, copies = _prepare_all(list(clips), s, progress, existing=db, duplicates=duplicates)
+    if notes is not None:
+        notes.extend(copies)
     for label, m, _ in rows:
         if tuple(m.names) != db.names or not np.array_equal(m.parents, db.parents):
             raise DatabaseError(

@@ -1,5 +1,6 @@
 """Exact, blocked frame distances for the motion graph (engine.graph.motion_graph): the augmented
-rows whose product is the squared feature distance, its closed-form mean, the clip layout,
+rows whose product is the squared feature distance, that product clamped at zero (`gemm_distances`,
+the one place every build path forms a distance), its closed-form mean, the clip layout,
 a fast sparse nonzero, per-thread work buffers, and numpy's OpenBLAS held to a thread count.
 """
 
@@ -84,6 +85,21 @@ def augment(features: np.ndarray, chunk: int = 8192) -> tuple[np.ndarray, np.nda
         R[a : a + chunk, d] = 1.0
         R[a : a + chunk, d + 1] = n2
     return L, R
+
+
+def gemm_distances(left: np.ndarray, right: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """S = |a - b|^2 between augmented rows (`augment`: left rows of L, right rows of R), one
+    float32 GEMM, clamped at 0 in place.
+
+    In float32, |a|^2 + |b|^2 - 2 a.b comes out slightly below zero (by rounding, ~1e-7 of the
+    norms) for two frames that are the same or nearly so: a clip given twice, a copy of a take,
+    a loop whose cycles repeat. A squared distance is never negative, so such a pair is 0, the
+    distance it is within rounding. NaN stays NaN (np.maximum keeps it), so a bad feature is
+    still caught where the database is checked. Every path that forms a distance (the exact
+    blocks, the ANN lists, the Dask tasks, the counts, coverage) calls this."""
+    out = np.matmul(left, right.T, out=out)
+    np.maximum(out, np.float32(0.0), out=out)
+    return out
 
 
 def mean_distance(features: np.ndarray, starts: np.ndarray, chunk: int = 1 << 16) -> float:

@@ -39,7 +39,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from .distances import _Buffers, augment, blas_threads, clip_layout, default_workers, nonzero_2d
+from .distances import _Buffers, augment, blas_threads, clip_layout, default_workers, gemm_distances, nonzero_2d
 from .pruning import Candidates
 
 STAGES = ("pairs", "threshold", "local_maxima", "nearby", "contacts", "top_k", "scc")
@@ -58,7 +58,7 @@ def _block(L, R, r0, r1, lo, own_below, dmax, first, last, bufs: _Buffers):
     rs, re = max(r0 - 1, 0), min(r1 + 1, F)
     nr, W = re - rs, F - lo
     B = bufs.get("S", nr * W, np.float32).reshape(nr, W)
-    np.matmul(L[rs:re], R[lo:].T, out=B)  # S for rows rs..re-1, columns lo..F-1
+    gemm_distances(L[rs:re], R[lo:], out=B)  # S for rows rs..re-1, columns lo..F-1
     c0 = r0 - rs
     core = B[c0 : c0 + (r1 - r0)]
     m = bufs.get("mask", core.size, np.bool_).reshape(core.shape)
@@ -265,7 +265,7 @@ def _threshold_on_invalid_rows(L, R, first, new_from, dmax) -> int:
     total = 0
     for a in range(0, len(ks), 256):
         kb = ks[a : a + 256]
-        S = L[kb] @ R.T
+        S = gemm_distances(L[kb], R)
         under = dmax > S
         under[np.arange(len(kb)), kb] = False
         if new_from > 0:
