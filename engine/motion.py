@@ -123,6 +123,17 @@ class Motion:
         """World joint positions (F, J, 3), file units, joints in file order."""
         return self._fk[1]
 
+    def with_root(self, root: npt.ArrayLike) -> Motion:
+        """The motion on another root path. Every joint moves with the root, so world positions
+        already computed are moved along, not computed again."""
+        new = self.replace(root=root)
+        if "_fk" in self.__dict__:
+            grot, gpos = self._fk
+            moved = gpos + (new.root - self.root)[:, None, :]
+            moved.setflags(write=False)
+            new.__dict__["_fk"] = (grot, moved)
+        return new
+
     def global_rotations(self) -> npt.NDArray[np.float64]:
         """World joint rotations (F, J, 4)."""
         return self._fk[0]

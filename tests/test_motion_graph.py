@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from conftest import SAMPLE_ARCHIVE, sample_files
@@ -110,6 +112,27 @@ def test_incremental_add_equals_full_build(db):
     assert np.array_equal(grown.cand_src, db.cand_src) and np.array_equal(grown.cand_dst, db.cand_dst)
     assert np.allclose(grown.cand_dist, db.cand_dist, rtol=1e-5, atol=1e-4)  # float32 GEMM, other blocks
     assert grown.stage_counts() == db.stage_counts()
+
+
+def test_each_clips_nearest_other_clip_frame_comes_from_the_builds_own_blocks(db):
+    """The coverage report's closest pairs: found inside the build's blocks (any block size, an
+    add's new pairs combined with what the smaller database found), the dense minimum."""
+    from engine.graph.coverage import CLIP_NEAREST
+
+    S = features.squared_distances(db.features, db.features)
+    cid = db.clip_of_frame
+    want = np.array([S[cid == c][:, cid != c].min() for c in range(db.num_clips)])
+    np.testing.assert_allclose(db.__dict__[CLIP_NEAREST], want, rtol=1e-4, atol=1e-6)
+    codes = contacts.contact_state(db.contacts)
+    s = db.settings
+    for block in (5, 37, 300):
+        c = motion_graph.build_candidates(db.features, db.starts, codes, s.sigma, s.threshold, 6, block_rows=block)
+        np.testing.assert_allclose(c.clip_nearest, want, rtol=1e-4, atol=1e-6)
+    clips = [(w, engine.load_bvh(SAMPLE_ARCHIVE / w)) for w in WALKS]
+    grown = database.add_clips(database.create_database(clips[:2], database.Settings(sigma=db.sigma)), clips[2:])
+    np.testing.assert_allclose(grown.__dict__[CLIP_NEAREST], want, rtol=1e-4, atol=1e-6)
+    read_back = dataclasses.replace(db)  # as from a file: measured again where a reason needs it
+    assert CLIP_NEAREST not in read_back.__dict__
 
 
 def test_scc_leaves_no_dead_end(db):

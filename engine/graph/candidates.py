@@ -89,18 +89,19 @@ def build_candidates(
     starts = np.asarray(starts, dtype=np.int64)
     method = "exact" if new_from > 0 else resolve_method(method, len(X))
     dmax = motion_graph.threshold_distance(sigma, threshold)
+    near = None
     if method == "ann":
         k, j, s, counts = ann_pairs(X, starts, dmax, nprobe=nprobe, per_frame=per_frame, seed=seed, progress=progress)
     elif scheduler:
         from .cluster import dask_pairs
 
-        k, j, s, n_thr = dask_pairs(X, starts, dmax, scheduler, new_from=new_from, progress=progress)
+        k, j, s, n_thr, near = dask_pairs(X, starts, dmax, scheduler, new_from=new_from, progress=progress)
         counts = motion_graph.exact_counts(X, starts, dmax, new_from, n_thr)
     else:  # exact, in this process
         return motion_graph.build_candidates(
             X, starts, contact_codes, sigma, threshold, min_jump, new_from, progress=progress
         )
-    return motion_graph.pair_transitions(k, j, s, counts, starts, contact_codes, min_jump)
+    return motion_graph.pair_transitions(k, j, s, counts, starts, contact_codes, min_jump, near)
 
 
 # ---- approximate neighbours: IVF lists, scanned a list at a time ---------------------------------

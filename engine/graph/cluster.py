@@ -35,9 +35,9 @@ def scheduler_address(address: str | None) -> str | None:
     return address or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
 
 
-def _task(L, R, first, last, block, new_from, dmax):
+def _task(L, R, first, last, starts, block, new_from, dmax):
     with blas_threads(1):
-        return motion_graph.block_pairs(L, R, block, new_from, dmax, first, last)
+        return motion_graph.block_pairs(L, R, block, new_from, dmax, first, last, starts)
 
 
 def dask_pairs(
@@ -57,8 +57,9 @@ def dask_pairs(
         raise RuntimeError("Dask builds need dask[distributed]: pip install 'dask[distributed]'") from exc
     F = len(X)
     if F == 0:
-        return motion_graph.join_parts([])
-    _, first, last = clip_layout(np.asarray(starts, dtype=np.int64), F)
+        return motion_graph.join_parts([], len(starts) - 1)
+    starts = np.asarray(starts, dtype=np.int64)
+    _, first, last = clip_layout(starts, F)
     L, R = augment(X)
     blocks = motion_graph.row_blocks(F, new_from, block_rows or task_rows(F))
     try:
@@ -70,7 +71,7 @@ def dask_pairs(
     try:
         if not client.scheduler_info().get("workers"):
             client.wait_for_workers(1, timeout=timeout)
-        data = client.scatter([L, R, first, last], broadcast=True)
+        data = client.scatter([L, R, first, last, starts], broadcast=True)
         futures = [
             client.submit(_task, *data, b, new_from, dmax, key=f"avatar-block-{b[0]}-{F}", pure=False) for b in blocks
         ]
@@ -83,4 +84,4 @@ def dask_pairs(
                 progress(done / len(blocks))
     finally:
         client.close()
-    return motion_graph.join_parts(parts)
+    return motion_graph.join_parts(parts, len(starts) - 1)

@@ -24,6 +24,10 @@ from .distances import augment, gemm_distances
 
 #: A clip is "few" when less than this share of its frames is in the graph.
 FEW = 0.5
+#: Database.__dict__ key of the per-clip smallest S to another clip's frame, when a build measured
+#: it in its own blocks (engine.graph.database._append); a database read from a file has none, and
+#: the pairs are measured here where a reason needs them.
+CLIP_NEAREST = "clip_nearest"
 #: At most this many frame pairs are measured to say how far a left-out clip is from the others.
 CLOSEST_BUDGET = 200_000_000
 
@@ -35,11 +39,15 @@ def source_of(name: str) -> str:
 
 
 def _closest_ratio(db, c: int) -> float:
-    """Smallest D between a frame of clip c and a frame of another clip, over the threshold."""
+    """Smallest D between a frame of clip c and a frame of another clip, over the threshold:
+    from the build's own blocks when it measured them (database.CLIP_NEAREST), else measured here."""
     s = db.settings
     if not s.threshold > 0:
         return 0.0
     dmax = -db.sigma * np.log(s.threshold)
+    known = db.__dict__.get(CLIP_NEAREST)
+    if known is not None:
+        return float(known[c]) / dmax if dmax > 0 else float("inf")
     X = np.asarray(db.features, dtype=np.float32)
     a, b = int(db.starts[c]), int(db.starts[c + 1])
     other = np.ones(len(X), dtype=bool)
@@ -88,8 +96,9 @@ def clip_coverage(db, few: float = FEW) -> list[dict]:
             c_out, c_in = int(cand_out[c]), int(cand_in[c])
             where = "the largest strongly connected component" if db.settings.prune == "scc" else "a cycle of the graph"
             if c_out == 0 and c_in == 0:
-                ratio = _closest_ratio(db, c) if n * db.num_frames <= budget else None
-                budget -= n * db.num_frames
+                measured = db.__dict__.get(CLIP_NEAREST) is not None
+                ratio = _closest_ratio(db, c) if measured or n * db.num_frames <= budget else None
+                budget -= 0 if measured else n * db.num_frames
                 if ratio is None:
                     row["reason"] = "no transition to or from another clip passes the threshold and the other rules"
                 elif ratio >= 1.0:

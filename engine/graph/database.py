@@ -16,6 +16,7 @@ import dataclasses
 import hashlib
 import os
 from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -28,6 +29,7 @@ from engine.errors import AvatarError
 from engine.motion import Motion
 
 from . import candidates, cleanup, contacts, distances, features, motion_graph, pruning
+from .coverage import CLIP_NEAREST
 
 FORMAT = "avatar-motion-database"
 VERSION = 1
@@ -257,10 +259,13 @@ def _features(
     weights: np.ndarray,
     offsets: np.ndarray,
     parents: np.ndarray,
+    positions: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The feature rows of frames on the database's skeleton (offsets, parents), per s.metric."""
+    """The feature rows of frames on the database's skeleton (offsets, parents), per s.metric.
+    positions: the frames' world joint positions on that skeleton, if already known."""
     if s.metric == "points":
-        _, positions = kinematics.forward_kinematics(rotations, root, offsets, parents)
+        if positions is None:
+            _, positions = kinematics.forward_kinematics(rotations, root, offsets, parents)
         return features.point_features(
             positions, rotations, root, starts, 1.0 / s.fps, weights, s.window_frames, s.root_weight
         )
@@ -345,8 +350,8 @@ def _walk_in_place(m: Motion, label: str) -> tuple[Motion, str | None]:
         return m, None
     root = m.root - belt[None, :] * (np.arange(m.num_frames) * m.frame_time)[:, None]
     speed = float(np.linalg.norm(belt))
-    return m.replace(
-        root=root
+    return m.with_root(
+        root
     ), f"clip {label} walks in place: given the root motion its planted feet imply ({speed:.2g}/s)"
 
 
@@ -370,22 +375,41 @@ def _prepare_all(
     owner: list[int] = []
     flips: set[str] = set()
     notes: list[str] = []
-    for n, (name, motion) in enumerate(clips):
-        if progress is not None:
-            progress(0.3 * n / max(len(clips), 1), f"converting {name}")
+
+    def one(clip: tuple[str, Motion]) -> tuple[list[tuple[str, Motion, tuple[int, int], str | None]], tuple[str, ...]]:
+        name, motion = clip
         try:
             segs, f = prepare_clip(motion, settings)
         except ValueError as exc:  # engine.ConversionError: not a humanoid we can convert
             raise DatabaseError(name, f"cannot add this clip: {exc}") from exc
-        flips.update(f)
+        out = []
         for k, (m, rng) in enumerate(segs):
             label = name if len(segs) == 1 else f"{name}#{k}"
+            note = None
             if settings.clean:
                 m, note = _walk_in_place(m, label)
-                if note:
-                    notes.append(note)
-            rows.append((label, m, rng))
-            owner.append(n)
+            m.positions()  # computed here, in parallel: features and contacts use them
+            out.append((label, m, rng, note))
+        return out, f
+
+    # clips are prepared on a thread pool (numpy releases the GIL), in order as they finish
+    with ThreadPoolExecutor(min(distances.default_workers(), max(len(clips), 1))) as pool:
+        futures = [pool.submit(one, c) for c in clips]
+        try:
+            for n, fut in enumerate(futures):
+                if progress is not None:
+                    progress(0.3 * n / max(len(clips), 1), f"converting {clips[n][0]}")
+                segs, f = fut.result()
+                flips.update(f)
+                for label, m, rng, note in segs:
+                    if note:
+                        notes.append(note)
+                    rows.append((label, m, rng))
+                    owner.append(n)
+        except BaseException:
+            for fut in futures:
+                fut.cancel()
+            raise
     copies: list[str] = []
     rows, owner = _once(rows, owner, existing, copies)
     if duplicates is not None:
@@ -463,7 +487,7 @@ def create_database(
     empty = _empty(settings, m0, _weights(m0.names, settings, flips), _warnings(flips, kept_notes))
     rot, root, starts = _stack(empty, rows)
     settings = dataclasses.replace(settings, candidates=candidates.resolve_method(method, int(starts[-1])))
-    X = _features(rot, root, starts, settings, empty.weights, m0.offsets, m0.parents)
+    X = _features(rot, root, starts, settings, empty.weights, m0.offsets, m0.parents, _positions(rows, m0))
     sigma, from_data = _resolve_sigma(settings, X, starts)
     empty = dataclasses.replace(empty, settings=dataclasses.replace(settings, sigma=sigma, sigma_from_data=from_data))
     return _append(empty, rows, progress, X, scheduler=scheduler, seed=seed)
@@ -528,7 +552,9 @@ def add_clips(
     same_weights = np.array_equal(weights, db.weights)
     if same_weights:
         n0 = db.num_frames
-        new = _features(rot[n0:], root[n0:], starts[db.num_clips :] - n0, s, weights, db.offsets, db.parents)
+        new = _features(
+            rot[n0:], root[n0:], starts[db.num_clips :] - n0, s, weights, db.offsets, db.parents, _positions(rows, db)
+        )
         X = np.concatenate((db.features, new)) if n0 else new
     else:
         X = _features(rot, root, starts, s, weights, db.offsets, db.parents)
@@ -536,7 +562,10 @@ def add_clips(
     if same_weights and sigma == s.sigma:
         if notes is not None:
             notes.append(f"only the distances that involve the new frames were computed (sigma stays {sigma:.4g})")
-        return _append(dataclasses.replace(db, warnings=warnings), rows, progress, X)
+        grow = dataclasses.replace(db, warnings=warnings)
+        if CLIP_NEAREST in db.__dict__:  # measured by the build that made db: the new pairs add to it
+            grow.__dict__[CLIP_NEAREST] = db.__dict__[CLIP_NEAREST]
+        return _append(grow, rows, progress, X)
     if notes is not None:
         why = [] if same_weights else ["an added clip has a flipping joint, now weighted 0"]
         if sigma != s.sigma:
@@ -578,6 +607,14 @@ def retune(db: Database, **changes: Any) -> Database:
     new = dataclasses.replace(db, settings=dataclasses.replace(db.settings, **changes))
     new.__dict__["features"] = db.features
     return new
+
+
+def _positions(rows: list[_Row], skeleton: Motion | Database) -> np.ndarray | None:
+    """The rows' world joint positions, stacked, when every row is on `skeleton`'s offsets (they
+    were computed while preparing the clips: no second forward kinematics); else None."""
+    if all(np.array_equal(m.offsets, skeleton.offsets) and m.translations is None for _, m, _ in rows):
+        return np.concatenate([m.positions() for _, m, _ in rows])
+    return None
 
 
 def _stack(db: Database, rows: list[_Row]) -> tuple[np.ndarray, np.ndarray, npt.NDArray[np.int64]]:
@@ -650,7 +687,23 @@ def _append(
         counts=counts,
     )
     new.__dict__["features"] = X  # cached_property: already computed
+    near = _clip_nearest(db, cand.clip_nearest)
+    if near is not None:
+        new.__dict__[CLIP_NEAREST] = near  # the coverage report's closest pairs, from the build's own blocks
     return new
+
+
+def _clip_nearest(db: Database, found: np.ndarray | None) -> np.ndarray | None:
+    """The per-clip nearest of db plus new clips: what the build found, combined with db's own
+    when only the new pairs were computed (None when either is unknown)."""
+    if found is None:
+        return None
+    if db.num_clips == 0:
+        return found
+    old = db.__dict__.get(CLIP_NEAREST)
+    if old is None:
+        return None
+    return np.minimum(np.concatenate((old, np.full(len(found) - len(old), np.inf, np.float32))), found)
 
 
 def describe_database(db: Database) -> dict:

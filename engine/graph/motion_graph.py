@@ -49,11 +49,12 @@ STAGES = ("pairs", "threshold", "local_maxima", "nearby", "contacts", "top_k", "
 _DENSE = 0.02  # above this fraction of pairs under the threshold, test horizontal minima densely
 
 
-def _block(L, R, r0, r1, lo, own_below, dmax, first, last, bufs: _Buffers):
+def _block(L, R, r0, r1, lo, own_below, dmax, first, last, starts, bufs: _Buffers):
     """Candidates (k, j, s) of S rows [r0, r1) that pass threshold + 8-neighbour local minimum.
 
     Columns [lo, F). A pair is owned by this block if j > k or j < own_below. Returns the
-    candidates and the number of owned pairs under the threshold (k != j)."""
+    candidates, the number of owned pairs under the threshold (k != j), and per clip the
+    smallest S in the block between one of its frames and a frame of another clip."""
     F = R.shape[0]
     rs, re = max(r0 - 1, 0), min(r1 + 1, F)
     nr, W = re - rs, F - lo
@@ -105,7 +106,40 @@ def _block(L, R, r0, r1, lo, own_below, dmax, first, last, bufs: _Buffers):
             idx = np.flatnonzero(v)
             if len(idx):
                 keep[idx] = s[idx] <= B[bi[idx] + dk, ci[idx] + dj]
-    return k[keep].astype(np.int32), j[keep].astype(np.int32), s[keep].astype(np.float32), n_thr_owned
+    near = nearest_other_clip(core, r0, lo, starts)
+    return k[keep].astype(np.int32), j[keep].astype(np.int32), s[keep].astype(np.float32), n_thr_owned, near
+
+
+def nearest_other_clip(core: np.ndarray, r0: int, lo: int, starts: np.ndarray) -> np.ndarray:
+    """(C,) float32: per clip, the smallest S in `core` (rows r0.., columns lo..) between one of
+    its frames and a frame of another clip (inf where the block has none). S is symmetric, so a
+    pair counts for the clip of its row and for the clip of its column: one column-wise minimum
+    per clip of rows, then a minimum per clip of columns. The coverage report's closest pair
+    comes from the build's own blocks this way, with no pass of its own."""
+    starts = np.asarray(starts, dtype=np.int64)
+    C = len(starts) - 1
+    near = np.full(C, np.inf, np.float32)
+    nr, W = core.shape
+    if nr == 0 or W == 0 or C < 2:
+        return near
+    r1, hi = r0 + nr, lo + W
+    col_first = int(np.searchsorted(starts, lo, side="right")) - 1
+    col_last = int(np.searchsorted(starts, hi - 1, side="right")) - 1
+    col_clips = np.arange(col_first, col_last + 1)
+    seg = np.maximum(starts[col_clips], lo) - lo  # where each clip's columns begin in the block
+    for c in range(
+        int(np.searchsorted(starts, r0, side="right")) - 1, int(np.searchsorted(starts, r1 - 1, side="right"))
+    ):
+        a, b = max(int(starts[c]), r0), min(int(starts[c + 1]), r1)
+        if b <= a:
+            continue
+        colmin = core[a - r0 : b - r0].min(axis=0)
+        colmin[max(int(starts[c]) - lo, 0) : max(min(int(starts[c + 1]) - lo, W), 0)] = np.inf  # its own frames
+        per = np.minimum.reduceat(colmin, seg)  # per clip of columns: its nearest frame of clip c
+        best = float(per.min())  # clip c's nearest frame of another clip
+        near[col_clips] = np.minimum(near[col_clips], per)
+        near[c] = min(float(near[c]), best)
+    return near
 
 
 def build_candidates(
@@ -129,9 +163,10 @@ def build_candidates(
     X = np.asarray(features, dtype=np.float32)
     starts = np.asarray(starts, dtype=np.int64)
     dmax = threshold_distance(sigma, threshold)
-    k, j, s, n_thr_pairs = exact_pairs(X, starts, dmax, new_from, block_rows, workers, progress)
-    counts = exact_counts(X, starts, dmax, new_from, n_thr_pairs)
-    return pair_transitions(k, j, s, counts, starts, contact_codes, min_jump)
+    rows = augment(X)
+    k, j, s, n_thr_pairs, near = exact_pairs(X, starts, dmax, new_from, block_rows, workers, progress, rows)
+    counts = exact_counts(X, starts, dmax, new_from, n_thr_pairs, rows)
+    return pair_transitions(k, j, s, counts, starts, contact_codes, min_jump, near)
 
 
 def threshold_distance(sigma: float, threshold: float) -> float:
@@ -144,28 +179,29 @@ def row_blocks(F: int, new_from: int, block_rows: int) -> list[tuple[int, int, i
     return [(r, min(r + block_rows, F), 0 if new_from > 0 else max(r - 1, 0)) for r in range(new_from, F, block_rows)]
 
 
-def block_pairs(L, R, block, new_from, dmax, first, last, bufs=None):
-    """One block's pairs (k, j, s, owned pairs under the threshold): a task of its own."""
+def block_pairs(L, R, block, new_from, dmax, first, last, starts, bufs=None):
+    """One block's pairs (k, j, s, owned pairs under the threshold, nearest other-clip S per
+    clip): a task of its own."""
     r0, r1, lo = block
-    return _block(L, R, r0, r1, lo, new_from, dmax, first, last, bufs if bufs is not None else _Buffers())
+    return _block(L, R, r0, r1, lo, new_from, dmax, first, last, starts, bufs if bufs is not None else _Buffers())
 
 
-def exact_pairs(X, starts, dmax, new_from=0, block_rows=1024, workers=None, progress=None):
+def exact_pairs(X, starts, dmax, new_from=0, block_rows=1024, workers=None, progress=None, rows=None):
     """Every unordered pair {k, j} (k < j, or one of them >= new_from) of S rows that passes the
-    threshold and the 8-neighbour local minimum, with S; and how many owned pairs are under the
-    threshold. Row blocks on a local thread pool."""
+    threshold and the 8-neighbour local minimum, with S; how many owned pairs are under the
+    threshold; and per clip the smallest S to a frame of another clip among the pairs computed
+    (nearest_other_clip). Row blocks on a local thread pool. rows: augment(X), if already made."""
     F = len(X)
     if F == 0:
-        z = np.zeros(0, np.int32)
-        return z, z, np.zeros(0, np.float32), 0
+        return join_parts([], len(starts) - 1)
     _, first, last = clip_layout(starts, F)
-    L, R = augment(X)
+    L, R = rows if rows is not None else augment(X)
     bufs = _Buffers()
     blocks = row_blocks(F, new_from, block_rows)
     workers = workers or default_workers()
 
     def run(b):
-        return block_pairs(L, R, b, new_from, dmax, first, last, bufs)
+        return block_pairs(L, R, b, new_from, dmax, first, last, starts, bufs)
 
     work = np.array([(F - lo) * (r1 - r0) for r0, r1, lo in blocks], dtype=float)
     done = np.cumsum(work) / max(work.sum(), 1.0)
@@ -188,22 +224,23 @@ def exact_pairs(X, starts, dmax, new_from=0, block_rows=1024, workers=None, prog
                 parts.append(run(b))
                 if progress is not None:
                     progress(float(done[n]))
-    return join_parts(parts)
+    return join_parts(parts, len(starts) - 1)
 
 
-def join_parts(parts):
-    """Concatenate block results, in block order."""
+def join_parts(parts, clips: int):
+    """Concatenate block results, in block order; the per-clip nearest, their minimum."""
     if not parts:
         z = np.zeros(0, np.int32)
-        return z, z, np.zeros(0, np.float32), 0
+        return z, z, np.zeros(0, np.float32), 0, np.full(max(clips, 0), np.inf, np.float32)
     k = np.concatenate([p[0] for p in parts])
     j = np.concatenate([p[1] for p in parts])
     s = np.concatenate([p[2] for p in parts])
-    return k, j, s, int(sum(p[3] for p in parts))
+    near = np.minimum.reduce([p[4] for p in parts])
+    return k, j, s, int(sum(p[3] for p in parts)), near
 
 
-def exact_counts(X, starts, dmax, new_from, n_thr_pairs) -> dict:
-    """The pairs and threshold stage counts of an exact build.
+def exact_counts(X, starts, dmax, new_from, n_thr_pairs, rows=None) -> dict:
+    """The pairs and threshold stage counts of an exact build (rows: augment(X), if made).
 
     Ordered-pair counts: every owned unordered pair {k, j} gives (k -> row k) and (j -> row j);
     a row k is valid (it is i + 1 for some i) when k is not a clip start."""
@@ -211,21 +248,22 @@ def exact_counts(X, starts, dmax, new_from, n_thr_pairs) -> dict:
     if F == 0:
         return {"pairs": 0, "threshold": 0}
     _, first, _ = clip_layout(starts, F)
-    L, R = augment(X)
+    L, R = rows if rows is not None else augment(X)
     threshold_count = 2 * n_thr_pairs - _threshold_on_invalid_rows(L, R, first, new_from, dmax)
     return {"pairs": _valid_rows_in_new_pairs(~first, new_from), "threshold": int(threshold_count)}
 
 
-def pair_transitions(k, j, s, counts: dict, starts, contact_codes, min_jump: int) -> Candidates:
+def pair_transitions(k, j, s, counts: dict, starts, contact_codes, min_jump: int, clip_nearest=None) -> Candidates:
     """Unordered local-minimum pairs {k, j} of S -> transitions, through the nearby and contact
-    rules. counts: the pairs and threshold counts, completed here with the later stages."""
+    rules. counts: the pairs and threshold counts, completed here with the later stages. clip_nearest:
+    per clip, the smallest S to another clip's frame among the pairs computed (or None)."""
     starts = np.asarray(starts, dtype=np.int64)
     F = int(starts[-1]) if len(starts) else 0
     counts = dict(counts)
     if F == 0:
         z = np.zeros(0, np.int32)
         counts.update({st: 0 for st in STAGES[2:5]})
-        return Candidates(z, z, np.zeros(0, np.float32), counts)
+        return Candidates(z, z, np.zeros(0, np.float32), counts, clip_nearest)
     cid, first, _ = clip_layout(starts, F)
     valid = ~first
     # mirror: pair (k, j) -> transition (k-1 -> j) if k valid, (j-1 -> k) if j valid
@@ -244,7 +282,7 @@ def pair_transitions(k, j, s, counts: dict, starts, contact_codes, min_jump: int
     src, dst, dist = src[same], dst[same], dist[same]
     counts["contacts"] = len(src)
     order = np.lexsort((dist, src))
-    return Candidates(src[order], dst[order], dist[order], counts)
+    return Candidates(src[order], dst[order], dist[order], counts, clip_nearest)
 
 
 def _valid_rows_in_new_pairs(valid: np.ndarray, new_from: int) -> int:
