@@ -135,6 +135,36 @@ def test_each_clips_nearest_other_clip_frame_comes_from_the_builds_own_blocks(db
     assert CLIP_NEAREST not in read_back.__dict__
 
 
+def test_windowed_blocks_give_the_full_rows_distances():
+    """Points features at 120 fps (4 frames either side): the diagonal sums of per-frame products
+    give S of the full rows, clip ends included, and the same transitions up to float32 ties."""
+    clips = [(w, engine.load_bvh(SAMPLE_ARCHIVE / w)) for w in WALKS[:3]]
+    db = database.create_database(clips, database.Settings(fps=120.0))
+    X, starts, s = db.features, db.starts, db.settings
+    assert s.window_frames == 4 and distances.window_rows(X, starts, 0) is None
+    win = distances.window_rows(X, starts, s.window_frames)
+    L, R = distances.augment(X)
+    F = len(X)
+    for rs, re, lo in ((0, 300, 0), (100, 613, 99), (F - 260, F, F - 261)):
+        plain = distances.block_distances(L, R, rs, re, lo, F, np.empty((re - rs, F - lo), np.float32))
+        fast = distances.block_distances(L, R, rs, re, lo, F, np.empty((re - rs, F - lo), np.float32), win)
+        ref = features.squared_distances(X[rs:re], X[lo:])
+        np.testing.assert_allclose(plain, ref, atol=2e-6)
+        np.testing.assert_allclose(fast, ref, atol=2e-6)
+        assert fast.min() >= 0
+    codes = contacts.contact_state(db.contacts)
+    a = motion_graph.build_candidates(X, starts, codes, s.sigma, s.threshold, s.min_jump_frames, block_rows=300)
+    b = motion_graph.build_candidates(
+        X, starts, codes, s.sigma, s.threshold, s.min_jump_frames, block_rows=300, window=s.window_frames
+    )
+    ka, kb = (
+        set(zip(a.src.tolist(), a.dst.tolist(), strict=True)),
+        set(zip(b.src.tolist(), b.dst.tolist(), strict=True)),
+    )
+    assert len(ka) > 200 and len(ka ^ kb) <= 0.02 * len(ka)  # ties between near-identical 120 fps frames
+    np.testing.assert_allclose(a.clip_nearest, b.clip_nearest, atol=1e-6)
+
+
 def test_scc_leaves_no_dead_end(db):
     g = db.graph
     _, first, last = distances.clip_layout(db.starts, db.num_frames)

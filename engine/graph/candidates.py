@@ -79,12 +79,14 @@ def build_candidates(
     nprobe: int = NPROBE,
     per_frame: int = PER_FRAME,
     progress=None,
+    window: int = 0,
 ) -> Candidates:
     """Transitions that pass the threshold, local maxima, nearby and contact rules.
 
     method: "exact", "ann" or "auto" (module docstring). scheduler: a Dask scheduler address
     (tcp://host:8786) for an exact build on a cluster. new_from > 0 (adding clips) is always
-    exact: only pairs touching the new frames are computed."""
+    exact: only pairs touching the new frames are computed. window: the features' per-frame
+    window, for the exact blocks (motion_graph.build_candidates)."""
     X = np.asarray(features, dtype=np.float32)
     starts = np.asarray(starts, dtype=np.int64)
     method = "exact" if new_from > 0 else resolve_method(method, len(X))
@@ -95,11 +97,13 @@ def build_candidates(
     elif scheduler:
         from .cluster import dask_pairs
 
-        k, j, s, n_thr, near = dask_pairs(X, starts, dmax, scheduler, new_from=new_from, progress=progress)
+        k, j, s, n_thr, near = dask_pairs(
+            X, starts, dmax, scheduler, new_from=new_from, progress=progress, window=window
+        )
         counts = motion_graph.exact_counts(X, starts, dmax, new_from, n_thr)
     else:  # exact, in this process
         return motion_graph.build_candidates(
-            X, starts, contact_codes, sigma, threshold, min_jump, new_from, progress=progress
+            X, starts, contact_codes, sigma, threshold, min_jump, new_from, progress=progress, window=window
         )
     return motion_graph.pair_transitions(k, j, s, counts, starts, contact_codes, min_jump, near)
 

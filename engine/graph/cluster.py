@@ -18,7 +18,7 @@ import os
 import numpy as np
 
 from . import motion_graph
-from .distances import augment, blas_threads, clip_layout
+from .distances import augment, blas_threads, clip_layout, window_rows
 
 #: a task's work buffer (rows x F float32) stays under this many bytes
 TASK_BYTES = 1 << 28
@@ -35,9 +35,9 @@ def scheduler_address(address: str | None) -> str | None:
     return address or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
 
 
-def _task(L, R, first, last, starts, block, new_from, dmax):
+def _task(L, R, first, last, starts, win, block, new_from, dmax):
     with blas_threads(1):
-        return motion_graph.block_pairs(L, R, block, new_from, dmax, first, last, starts)
+        return motion_graph.block_pairs(L, R, block, new_from, dmax, first, last, starts, win=win)
 
 
 def dask_pairs(
@@ -49,8 +49,10 @@ def dask_pairs(
     block_rows: int | None = None,
     progress=None,
     timeout: float = 10.0,
+    window: int = 0,
 ):
-    """motion_graph.exact_pairs, with the row blocks run as tasks on the cluster at `address`."""
+    """motion_graph.exact_pairs, with the row blocks run as tasks on the cluster at `address`
+    (window: as for motion_graph.build_candidates)."""
     try:
         from distributed import Client, as_completed
     except ImportError as exc:  # pragma: no cover - a dependency of the package
@@ -61,6 +63,7 @@ def dask_pairs(
     starts = np.asarray(starts, dtype=np.int64)
     _, first, last = clip_layout(starts, F)
     L, R = augment(X)
+    win = window_rows(X, starts, window) if window > 0 else None
     blocks = motion_graph.row_blocks(F, new_from, block_rows or task_rows(F))
     try:
         client = Client(address, timeout=timeout)
@@ -72,6 +75,7 @@ def dask_pairs(
         if not client.scheduler_info().get("workers"):
             client.wait_for_workers(1, timeout=timeout)
         data = client.scatter([L, R, first, last, starts], broadcast=True)
+        data.append(None if win is None else client.scatter(win, broadcast=True))
         futures = [
             client.submit(_task, *data, b, new_from, dmax, key=f"avatar-block-{b[0]}-{F}", pure=False) for b in blocks
         ]

@@ -667,6 +667,7 @@ def _append(
         new_from=db.num_frames,
         seed=seed,
         progress=step,
+        window=s.window_frames if s.metric == "points" and not s.root_weight > 0 else 0,
     )
     src = np.concatenate((db.cand_src, cand.src))
     dst = np.concatenate((db.cand_dst, cand.dst))

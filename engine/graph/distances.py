@@ -11,6 +11,7 @@ import ctypes
 import glob
 import os
 import threading
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -98,6 +99,91 @@ def gemm_distances(left: np.ndarray, right: np.ndarray, out: np.ndarray | None =
     still caught where the database is checked. Every path that forms a distance (the exact
     blocks, the ANN lists, the Dask tasks, the counts, coverage) calls this."""
     out = np.matmul(left, right.T, out=out)
+    np.maximum(out, np.float32(0.0), out=out)
+    return out
+
+
+@dataclass(frozen=True)
+class WindowRows:
+    """Feature rows that are 2w + 1 per-frame rows side by side (offsets -w .. w from the frame,
+    clamped inside its clip), as the points metric makes them (engine.graph.features.point_features,
+    root term off). Their cross term is a sum along diagonals of the per-frame products,
+
+        f_a . f_b = sum_o x_{a+o} . x_{b+o}     (a, b at least w frames inside their clips)
+
+    so a block of S costs one GEMM of the per-frame rows (1/(2w+1) of the width) and 2w + 1
+    shifted additions, instead of one GEMM of the full rows. Frames nearer than w to a clip's
+    ends (whose windows are clamped) are computed from the full rows.
+
+    x: (F + 2w, p) per-frame rows, centred, times -2, with w zero rows either end (frame k at
+    row k + w); y: the same, not times -2; n2: (F,) squared norms of the full rows centred the
+    same way; edge: (F,) frames within w of their clip's first or last frame."""
+
+    w: int
+    x: np.ndarray
+    y: np.ndarray
+    n2: np.ndarray
+    edge: np.ndarray
+
+
+def window_rows(features: np.ndarray, starts: np.ndarray, w: int, chunk: int = 8192) -> WindowRows | None:
+    """WindowRows of features made of 2w + 1 per-frame rows (None when w < 1 or they cannot be)."""
+    X = np.asarray(features)
+    F, d = X.shape
+    n = 2 * w + 1
+    if w < 1 or d % n or F == 0:
+        return None
+    p = d // n
+    mid = X[:, w * p : (w + 1) * p]  # each frame's own rows: offset 0
+    mu = mid.mean(axis=0, dtype=np.float64)
+    y = np.zeros((F + 2 * w, p), np.float32)
+    n2 = np.empty(F, np.float32)
+    full = np.tile(mu, n)
+    for a in range(0, F, chunk):
+        y[w + a : w + min(a + chunk, F)] = (mid[a : a + chunk].astype(np.float64) - mu).astype(np.float32)
+        f = X[a : a + chunk].astype(np.float64) - full
+        n2[a : a + chunk] = np.einsum("ij,ij->i", f, f)
+    k = np.arange(F)
+    cid = clip_ids(np.asarray(starts, dtype=np.int64))
+    starts = np.asarray(starts, dtype=np.int64)
+    edge = (k - starts[cid] < w) | (starts[cid + 1] - 1 - k < w)
+    return WindowRows(w, -2.0 * y, y, n2, edge)
+
+
+#: rows and columns of a windowed block's per-frame product done at a time (its tile stays in
+#: cache while the 2w + 1 shifted sums read it: 256 x 256 was fastest here, 1.7x of 1024 x 1024)
+_TILE = 256
+
+
+def block_distances(
+    L, R, rs: int, re: int, lo: int, hi: int, out: np.ndarray, win: WindowRows | None = None, bufs=None
+):
+    """S for frames rs..re-1 against frames lo..hi-1 into out (re - rs, hi - lo), clamped at 0:
+    one GEMM of the augmented rows (gemm_distances), or with WindowRows the diagonal sums of the
+    per-frame products (the same S up to float32 rounding, several times fewer flops)."""
+    if win is None:
+        return gemm_distances(L[rs:re], R[lo:hi], out=out)
+    bufs = bufs if bufs is not None else _Buffers()
+    w, nr, W = win.w, re - rs, hi - lo
+    for r0 in range(0, nr, _TILE):
+        th = min(_TILE, nr - r0)
+        A = win.x[rs + r0 : rs + r0 + th + 2 * w]  # frames rs + r0 - w .. rs + r0 + th + w - 1, times -2
+        for c0 in range(0, W, _TILE):
+            tw = min(_TILE, W - c0)
+            G = bufs.get("G", (th + 2 * w) * (tw + 2 * w), np.float32).reshape(th + 2 * w, tw + 2 * w)
+            np.matmul(A, win.y[lo + c0 : lo + c0 + tw + 2 * w].T, out=G)
+            o = out[r0 : r0 + th, c0 : c0 + tw]
+            np.add(G[:th, :tw], G[1 : th + 1, 1 : tw + 1], out=o)
+            for k in range(2, 2 * w + 1):
+                o += G[k : k + th, k : k + tw]
+    out += win.n2[rs:re, None]
+    out += win.n2[None, lo:hi]
+    er = np.flatnonzero(win.edge[rs:re])
+    if len(er):
+        out[er] = gemm_distances(L[rs + er], R[lo:hi])
+    ec = np.flatnonzero(win.edge[lo:hi])
+    if len(ec):
+        out[:, ec] = gemm_distances(L[rs:re], R[lo + ec])
     np.maximum(out, np.float32(0.0), out=out)
     return out
 

@@ -39,7 +39,18 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from .distances import _Buffers, augment, blas_threads, clip_layout, default_workers, gemm_distances, nonzero_2d
+from .distances import (
+    WindowRows,
+    _Buffers,
+    augment,
+    blas_threads,
+    block_distances,
+    clip_layout,
+    default_workers,
+    gemm_distances,
+    nonzero_2d,
+    window_rows,
+)
 from .pruning import Candidates
 
 STAGES = ("pairs", "threshold", "local_maxima", "nearby", "contacts", "top_k", "scc")
@@ -49,7 +60,7 @@ STAGES = ("pairs", "threshold", "local_maxima", "nearby", "contacts", "top_k", "
 _DENSE = 0.02  # above this fraction of pairs under the threshold, test horizontal minima densely
 
 
-def _block(L, R, r0, r1, lo, own_below, dmax, first, last, starts, bufs: _Buffers):
+def _block(L, R, r0, r1, lo, own_below, dmax, first, last, starts, bufs: _Buffers, win: WindowRows | None = None):
     """Candidates (k, j, s) of S rows [r0, r1) that pass threshold + 8-neighbour local minimum.
 
     Columns [lo, F). A pair is owned by this block if j > k or j < own_below. Returns the
@@ -59,7 +70,7 @@ def _block(L, R, r0, r1, lo, own_below, dmax, first, last, starts, bufs: _Buffer
     rs, re = max(r0 - 1, 0), min(r1 + 1, F)
     nr, W = re - rs, F - lo
     B = bufs.get("S", nr * W, np.float32).reshape(nr, W)
-    gemm_distances(L[rs:re], R[lo:], out=B)  # S for rows rs..re-1, columns lo..F-1
+    block_distances(L, R, rs, re, lo, F, B, win, bufs)  # S for rows rs..re-1, columns lo..F-1
     c0 = r0 - rs
     core = B[c0 : c0 + (r1 - r0)]
     m = bufs.get("mask", core.size, np.bool_).reshape(core.shape)
@@ -153,18 +164,21 @@ def build_candidates(
     block_rows: int = 1024,
     workers: int | None = None,
     progress=None,
+    window: int = 0,
 ) -> Candidates:
     """Transitions that pass threshold, local maxima, nearby and contact rules (exact, local).
 
     new_from > 0 computes only pairs touching frames >= new_from (an incremental add: the
     pairs among earlier frames are already known). Counts cover the computed pairs only.
     progress(fraction) is called from this thread as blocks finish; raise from it to stop.
+    window > 0: the features are 2 window + 1 per-frame rows side by side (the points metric,
+    distances.WindowRows): the blocks sum per-frame products along diagonals, fewer flops.
     engine.graph.candidates chooses between this, approximate neighbours and a Dask cluster."""
     X = np.asarray(features, dtype=np.float32)
     starts = np.asarray(starts, dtype=np.int64)
     dmax = threshold_distance(sigma, threshold)
     rows = augment(X)
-    k, j, s, n_thr_pairs, near = exact_pairs(X, starts, dmax, new_from, block_rows, workers, progress, rows)
+    k, j, s, n_thr_pairs, near = exact_pairs(X, starts, dmax, new_from, block_rows, workers, progress, rows, window)
     counts = exact_counts(X, starts, dmax, new_from, n_thr_pairs, rows)
     return pair_transitions(k, j, s, counts, starts, contact_codes, min_jump, near)
 
@@ -179,29 +193,31 @@ def row_blocks(F: int, new_from: int, block_rows: int) -> list[tuple[int, int, i
     return [(r, min(r + block_rows, F), 0 if new_from > 0 else max(r - 1, 0)) for r in range(new_from, F, block_rows)]
 
 
-def block_pairs(L, R, block, new_from, dmax, first, last, starts, bufs=None):
+def block_pairs(L, R, block, new_from, dmax, first, last, starts, bufs=None, win=None):
     """One block's pairs (k, j, s, owned pairs under the threshold, nearest other-clip S per
-    clip): a task of its own."""
+    clip): a task of its own. win: distances.WindowRows of the features, or None."""
     r0, r1, lo = block
-    return _block(L, R, r0, r1, lo, new_from, dmax, first, last, starts, bufs if bufs is not None else _Buffers())
+    return _block(L, R, r0, r1, lo, new_from, dmax, first, last, starts, bufs if bufs is not None else _Buffers(), win)
 
 
-def exact_pairs(X, starts, dmax, new_from=0, block_rows=1024, workers=None, progress=None, rows=None):
+def exact_pairs(X, starts, dmax, new_from=0, block_rows=1024, workers=None, progress=None, rows=None, window=0):
     """Every unordered pair {k, j} (k < j, or one of them >= new_from) of S rows that passes the
     threshold and the 8-neighbour local minimum, with S; how many owned pairs are under the
     threshold; and per clip the smallest S to a frame of another clip among the pairs computed
-    (nearest_other_clip). Row blocks on a local thread pool. rows: augment(X), if already made."""
+    (nearest_other_clip). Row blocks on a local thread pool. rows: augment(X), if already made;
+    window: as for build_candidates."""
     F = len(X)
     if F == 0:
         return join_parts([], len(starts) - 1)
     _, first, last = clip_layout(starts, F)
     L, R = rows if rows is not None else augment(X)
+    win = window_rows(X, starts, window) if window > 0 else None
     bufs = _Buffers()
     blocks = row_blocks(F, new_from, block_rows)
     workers = workers or default_workers()
 
     def run(b):
-        return block_pairs(L, R, b, new_from, dmax, first, last, starts, bufs)
+        return block_pairs(L, R, b, new_from, dmax, first, last, starts, bufs, win)
 
     work = np.array([(F - lo) * (r1 - r0) for r0, r1, lo in blocks], dtype=float)
     done = np.cumsum(work) / max(work.sum(), 1.0)
