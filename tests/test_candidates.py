@@ -103,7 +103,7 @@ def test_ann_keeps_each_frames_nearest_minima(small):
     F = len(X)
     dmax = motion_graph.threshold_distance(sigma, 0.3)
     k, j, s, _, _ = motion_graph.exact_pairs(np.asarray(X, np.float32), starts, dmax)
-    a, b, _, _ = candidates.ann_pairs(X, starts, dmax, nprobe=10**6, per_frame=2)
+    a, b, _, _, _ = candidates.ann_pairs(X, starts, dmax, nprobe=10**6, per_frame=2)
     got = _keys(a, b, F)
     assert np.isin(got, _keys(k, j, F)).all() and len(got) < len(k)
     rows, cols, d = np.r_[k, j], np.r_[j, k], np.r_[s, s]  # each pair seen from both of its frames

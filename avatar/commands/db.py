@@ -223,6 +223,8 @@ def summary_lines(d: dict, clips=(), what: str = "", notes=(), before: dict | No
         f"  {d['transitions']} transitions ({d['cross_clip_transitions']} between clips); "
         f"{d['scc_frames']} of {d['frames']} frames ({d['scc_frames'] / F:.0%}) in the graph walks use",
     ]
+    if d["candidates"]["method"] == "ann" or d["candidates"]["exact_instead"]:
+        lines.append(f"  candidates: {d['candidates']['words']}")
     if before is not None:
         lines.append(
             f"  before: {before['clips']} clips, {before['transitions']} transitions, "
@@ -288,6 +290,7 @@ def run_info(args) -> int:
         f"frames in the graph {d['scc_frames']}"
     )
     print(f"  distance: {d['metric']} ({d['joint_preset']} joints)")
+    print(f"  candidates: {d['candidates']['words']}")
     print("  transitions left after each rule:")
     for k, v in d["stages"].items():
         print(f"    {k:<13} {v:>9}  {STAGES.get(k, '')}")

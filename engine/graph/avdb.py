@@ -412,7 +412,7 @@ def _check_settings(s: Settings) -> None:
         v = getattr(s, f.name)
         if isinstance(v, (bool, str)) or f.name == "weights":  # names are checked by Settings itself
             continue
-        low = -1 if f.name == "max_per_frame" else 0  # -1: the default cap for the size
+        low = -1 if f.name in ("max_per_frame", "ann_recall") else 0  # -1: the default cap; not measured
         if not isinstance(v, (int, float)) or not math.isfinite(v) or v < low:
             raise _Bad(f"setting {f.name} = {str(v)[:20]} is out of range")
     if not all(math.isfinite(w) and w >= 0 for _, w in s.weights):

@@ -65,7 +65,11 @@ class Settings:
     prune: "scc" (largest strongly connected component) or "future_cost" (Schoedl et al.).
     max_per_frame: keep at most this many jumps leaving each frame; 0: all; -1 (the default):
     engine.graph.candidates.default_cap for the database's size, resolved as it grows.
-    candidates: how the transitions were found, "exact" or "ann" (engine.graph.candidates)."""
+    candidates: how the transitions were found, "exact" or "ann" (engine.graph.candidates).
+    ann_recall, ann_nprobe: what an ANN build measured of itself: its recall estimate (the share
+    of a sample of rows' exact transitions it found) and the IVF lists each list searched; -1
+    and 0 when not measured (exact builds asked for, files from before). With candidates
+    "exact" and an ann_recall, the ANN build fell short of the target and built exact instead."""
 
     fps: float = 30.0
     sigma_factor: float = 0.1
@@ -87,6 +91,8 @@ class Settings:
     window: float = 1.0 / 30.0
     sigma_from_data: bool = False
     candidates: str = "exact"
+    ann_recall: float = -1.0
+    ann_nprobe: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "weights", tuple((str(k), float(v)) for k, v in dict(self.weights).items()))
@@ -110,6 +116,8 @@ class Settings:
             raise ValueError("max_per_frame must be >= 0 (or -1: the default cap for the database's size)")
         if self.candidates not in ("exact", "ann"):
             raise ValueError("candidates must be 'exact' or 'ann'")
+        if not (-1.0 <= self.ann_recall <= 1.0) or self.ann_nprobe < 0:
+            raise ValueError("ann_recall must be in [0, 1] (or -1: not measured) and ann_nprobe >= 0")
 
     @property
     def min_jump_frames(self) -> int:
@@ -655,6 +663,8 @@ def _append(
         cont = np.concatenate([db.contacts] + [_clip_contacts(m, s) for _, m, _ in rows])
     assert len(X) == len(rot) == starts[-1]
     step = None if progress is None else (lambda f: progress(0.3 + 0.7 * f, "transitions"))
+    F = int(starts[-1])
+    cap = s.max_per_frame if s.max_per_frame >= 0 else candidates.default_cap(F)
     cand = candidates.build_candidates(
         X,
         starts,
@@ -668,7 +678,13 @@ def _append(
         seed=seed,
         progress=step,
         window=s.window_frames if s.metric == "points" and not s.root_weight > 0 else 0,
+        cap=cap,
     )
+    if cand.ann is not None:  # what the ANN build measured of itself, and whether it built exact instead
+        method = "exact" if cand.ann["exact_instead"] else "ann"
+        s = dataclasses.replace(
+            s, candidates=method, ann_recall=round(cand.ann["recall"], 4), ann_nprobe=cand.ann["nprobe"]
+        )
     src = np.concatenate((db.cand_src, cand.src))
     dst = np.concatenate((db.cand_dst, cand.dst))
     dist = np.concatenate((db.cand_dist, cand.dist))
@@ -676,6 +692,7 @@ def _append(
     counts = {k: int(db.counts.get(k, 0)) + int(cand.counts[k]) for k in cand.counts}
     new = dataclasses.replace(
         db,
+        settings=s,
         clip_names=db.clip_names + tuple(label for label, _, _ in rows),
         clip_ranges=np.concatenate((db.clip_ranges, np.array([rng for _, _, rng in rows], np.int64).reshape(-1, 2))),
         starts=starts,
@@ -707,6 +724,31 @@ def _clip_nearest(db: Database, found: np.ndarray | None) -> np.ndarray | None:
     return np.minimum(np.concatenate((old, np.full(len(found) - len(old), np.inf, np.float32))), found)
 
 
+def describe_candidates(s: Settings) -> dict:
+    """How the transitions were found, with what an ANN build measured of itself: method,
+    recall_estimate and lists_probed (None when not measured), exact_instead, and `words`."""
+    measured = s.ann_recall >= 0
+    out = {
+        "method": s.candidates,
+        "recall_estimate": s.ann_recall if measured else None,
+        "lists_probed": s.ann_nprobe if measured else None,
+        "exact_instead": bool(measured and s.candidates == "exact"),
+    }
+    if not measured:
+        out["words"] = f"{s.candidates}" + (" (every pair of frames)" if s.candidates == "exact" else "")
+    elif s.candidates == "ann":
+        out["words"] = (
+            f"ann, recall estimate {s.ann_recall:.3f} (rows checked exactly against what it found; "
+            f"{s.ann_nprobe} lists probed per list)"
+        )
+    else:
+        out["words"] = (
+            f"exact: the ANN build's recall estimate stayed at {s.ann_recall:.3f} with {s.ann_nprobe} lists "
+            f"probed, under {candidates.RECALL_TARGET:g}, so every pair was computed instead"
+        )
+    return out
+
+
 def describe_database(db: Database) -> dict:
     """Plain figures: clips, frames, transitions (final jumps), stages (rule -> jumps left),
     scc_frames (frames walks can reach), sigma, settings, per-clip rows (frames_in_graph and,
@@ -731,6 +773,7 @@ def describe_database(db: Database) -> dict:
         "scc_frames": int(g.alive.sum()),
         "sigma": db.sigma,
         "settings": db.settings.to_json(),
+        "candidates": describe_candidates(db.settings),
         "warnings": list(db.warnings),
         "coverage_warnings": coverage.warnings(rows),
         "sources": coverage.source_totals(rows),

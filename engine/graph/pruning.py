@@ -18,13 +18,15 @@ from .distances import clip_layout
 class Candidates:
     """Transitions i -> j with distance d (float32), sorted by (i, d); and stage counts.
     clip_nearest: per clip, the smallest S between one of its frames and another clip's among
-    the pairs the build computed (exact builds; None when not measured)."""
+    the pairs the build computed (exact builds; None when not measured). ann: what an ANN build
+    measured of itself (engine.graph.candidates.ann_pairs' info), else None."""
 
     src: np.ndarray
     dst: np.ndarray
     dist: np.ndarray
     counts: dict
     clip_nearest: np.ndarray | None = None
+    ann: dict | None = None
 
 
 def cap_per_frame(src, dst, dist, max_per_frame: int):
