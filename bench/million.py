@@ -1,6 +1,8 @@
 """1,000,000 frames with ANN candidates: build time, peak memory, open time, a synthesis.
 
-The archive: bench/large_archive.py (sample clips time-warped, mirrored, perturbed), on the
+The archive: bench/large_archive.py (sample clips time-warped, mirrored, perturbed), or with
+--generator near bench/near_duplicates.py (copies with constant time warps of 0.85-1.15x and
+constant channel offsets up to 2 degrees: the case where IVF lists come out uneven), on the
 CMU 31-joint skeleton at 30 fps. Build = contacts + features + sigma + ANN candidates
 (engine.graph.candidates, method "ann") + the default per-frame cap + SCC, then the
 Database saved as .avdb. Generating the archive (reading the samples, slerping copies) is
@@ -8,7 +10,7 @@ timed apart. Then, in a fresh process: open the file (engine.graph.avdb.load_dat
 and synthesize a 10,000-frame walk from it. Peak memory: ru_maxrss of each process.
 Targets: build <= 15 min, peak <= 8 GB, open <= 3 s.
 
-    .venv/bin/python bench/million.py [--frames 1000000] [--out /tmp/million.avdb]
+    .venv/bin/python bench/million.py [--frames 1000000] [--out /tmp/million.avdb] [--generator near]
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from large_archive import large_archive  # noqa: E402
+from near_duplicates import near_duplicates  # noqa: E402
 
 from engine.graph import avdb, candidates, contacts, database, distances, features  # noqa: E402
 
@@ -39,9 +42,9 @@ def load() -> str:
     return f"{os.getloadavg()[0]:.1f}"
 
 
-def build(frames: int, out: str) -> None:
+def build(frames: int, out: str, generator: str = "large") -> None:
     t0 = time.perf_counter()
-    clips = large_archive(frames)
+    clips = near_duplicates(frames) if generator == "near" else large_archive(frames)
     m0 = clips[0][1]
     rot = np.concatenate([m.rotations for _, m in clips])
     root = np.concatenate([m.root for _, m in clips])
@@ -63,12 +66,21 @@ def build(frames: int, out: str) -> None:
     sigma = s.sigma_factor * distances.mean_distance(X, starts)
     t2 = time.perf_counter()
     print(f"contacts + features (d = {X.shape[1]}): {t2 - t1:.1f} s; load {load()}", flush=True)
+    F = len(rot)
     cand = candidates.build_candidates(
-        X, starts, contacts.contact_state(cont), sigma, s.threshold, s.min_jump_frames, method="ann"
+        X,
+        starts,
+        contacts.contact_state(cont),
+        sigma,
+        s.threshold,
+        s.min_jump_frames,
+        method="ann",
+        cap=candidates.default_cap(F),
     )
     t3 = time.perf_counter()
-    print(f"ANN candidates: {t3 - t2:.1f} s; {cand.counts}; load {load()}", flush=True)
-    F = len(rot)
+    print(
+        f"ANN candidates: {t3 - t2:.1f} s; {cand.counts}; the build's own recall: {cand.ann}; load {load()}", flush=True
+    )
     s = database.Settings(fps=30.0, candidates="ann", sigma=float(sigma), max_per_frame=candidates.default_cap(F))
     db = database.Database(
         s, m0.names, m0.parents, m0.offsets, m0.end_parents, m0.end_offsets, m0.rotation_orders, names,
@@ -114,9 +126,10 @@ def main() -> None:
     ap.add_argument("--out", default="/tmp/million.avdb")
     ap.add_argument("--walk", type=int, default=10_000)
     ap.add_argument("--open-only", action="store_true")
+    ap.add_argument("--generator", choices=("large", "near"), default="large")
     args = ap.parse_args()
     if not args.open_only:
-        build(args.frames, args.out)
+        build(args.frames, args.out, args.generator)
         # a fresh process: the open time must not profit from this one's page cache of arrays
         subprocess.run(
             [sys.executable, __file__, "--open-only", "--out", args.out, "--walk", str(args.walk)], check=True

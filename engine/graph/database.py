@@ -662,6 +662,9 @@ def _append(
         rot, root, starts = _stack(db, rows)
         cont = np.concatenate([db.contacts] + [_clip_contacts(m, s) for _, m, _ in rows])
     assert len(X) == len(rot) == starts[-1]
+    for _, m, _ in rows:  # the features and contacts have the joint positions now: free them
+        if m is not None:
+            m.__dict__.pop("_fk", None)
     step = None if progress is None else (lambda f: progress(0.3 + 0.7 * f, "transitions"))
     F = int(starts[-1])
     cap = s.max_per_frame if s.max_per_frame >= 0 else candidates.default_cap(F)
