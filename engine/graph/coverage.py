@@ -38,7 +38,7 @@ def source_of(name: str) -> str:
     return p.parent.name or "."
 
 
-def _closest_ratio(db, c: int) -> float:
+def _closest_ratio(db, c: int, rows: list | None = None) -> float:
     """Smallest D between a frame of clip c and a frame of another clip, over the threshold:
     from the build's own blocks when it measured them (database.CLIP_NEAREST), else measured here."""
     s = db.settings
@@ -54,7 +54,9 @@ def _closest_ratio(db, c: int) -> float:
     other[a:b] = False
     if not other.any() or b <= a:
         return float("inf")
-    L, R = augment(X)
+    if rows is not None and not rows:
+        rows.extend(augment(X))  # made once for every clip measured here
+    L, R = rows if rows else augment(X)
     Y = R[other]
     best = np.inf
     for r in range(a, b, 512):
@@ -70,6 +72,7 @@ def clip_coverage(db, few: float = FEW) -> list[dict]:
     if key in db.__dict__:
         return db.__dict__[key]
     budget = CLOSEST_BUDGET
+    aug: list = []  # the augmented feature rows, once a clip's closest pair is measured here
     g = db.graph
     cid = db.clip_of_frame
     cs, cd = (cid[db.cand_src], cid[db.cand_dst]) if len(db.cand_src) else (np.zeros(0, int), np.zeros(0, int))
@@ -97,7 +100,7 @@ def clip_coverage(db, few: float = FEW) -> list[dict]:
             where = "the largest strongly connected component" if db.settings.prune == "scc" else "a cycle of the graph"
             if c_out == 0 and c_in == 0:
                 measured = db.__dict__.get(CLIP_NEAREST) is not None
-                ratio = _closest_ratio(db, c) if measured or n * db.num_frames <= budget else None
+                ratio = _closest_ratio(db, c, aug) if measured or n * db.num_frames <= budget else None
                 budget -= 0 if measured else n * db.num_frames
                 if ratio is None:
                     row["reason"] = "no transition to or from another clip passes the threshold and the other rules"
