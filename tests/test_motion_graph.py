@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from conftest import SAMPLE_ARCHIVE, sample_files
@@ -110,6 +112,57 @@ def test_incremental_add_equals_full_build(db):
     assert np.array_equal(grown.cand_src, db.cand_src) and np.array_equal(grown.cand_dst, db.cand_dst)
     assert np.allclose(grown.cand_dist, db.cand_dist, rtol=1e-5, atol=1e-4)  # float32 GEMM, other blocks
     assert grown.stage_counts() == db.stage_counts()
+
+
+def test_each_clips_nearest_other_clip_frame_comes_from_the_builds_own_blocks(db):
+    """The coverage report's closest pairs: found inside the build's blocks (any block size, an
+    add's new pairs combined with what the smaller database found), the dense minimum."""
+    from engine.graph.coverage import CLIP_NEAREST
+
+    S = features.squared_distances(db.features, db.features)
+    cid = db.clip_of_frame
+    want = np.array([S[cid == c][:, cid != c].min() for c in range(db.num_clips)])
+    np.testing.assert_allclose(db.__dict__[CLIP_NEAREST], want, rtol=1e-4, atol=1e-6)
+    codes = contacts.contact_state(db.contacts)
+    s = db.settings
+    for block in (5, 37, 300):
+        c = motion_graph.build_candidates(db.features, db.starts, codes, s.sigma, s.threshold, 6, block_rows=block)
+        np.testing.assert_allclose(c.clip_nearest, want, rtol=1e-4, atol=1e-6)
+    clips = [(w, engine.load_bvh(SAMPLE_ARCHIVE / w)) for w in WALKS]
+    grown = database.add_clips(database.create_database(clips[:2], database.Settings(sigma=db.sigma)), clips[2:])
+    np.testing.assert_allclose(grown.__dict__[CLIP_NEAREST], want, rtol=1e-4, atol=1e-6)
+    read_back = dataclasses.replace(db)  # as from a file: measured again where a reason needs it
+    assert CLIP_NEAREST not in read_back.__dict__
+
+
+def test_windowed_blocks_give_the_full_rows_distances():
+    """Points features at 120 fps (4 frames either side): the diagonal sums of per-frame products
+    give S of the full rows, clip ends included, and the same transitions up to float32 ties."""
+    clips = [(w, engine.load_bvh(SAMPLE_ARCHIVE / w)) for w in WALKS[:3]]
+    db = database.create_database(clips, database.Settings(fps=120.0))
+    X, starts, s = db.features, db.starts, db.settings
+    assert s.window_frames == 4 and distances.window_rows(X, starts, 0) is None
+    win = distances.window_rows(X, starts, s.window_frames)
+    L, R = distances.augment(X)
+    F = len(X)
+    for rs, re, lo in ((0, 300, 0), (100, 613, 99), (F - 260, F, F - 261)):
+        plain = distances.block_distances(L, R, rs, re, lo, F, np.empty((re - rs, F - lo), np.float32))
+        fast = distances.block_distances(L, R, rs, re, lo, F, np.empty((re - rs, F - lo), np.float32), win)
+        ref = features.squared_distances(X[rs:re], X[lo:])
+        np.testing.assert_allclose(plain, ref, atol=2e-6)
+        np.testing.assert_allclose(fast, ref, atol=2e-6)
+        assert fast.min() >= 0
+    codes = contacts.contact_state(db.contacts)
+    a = motion_graph.build_candidates(X, starts, codes, s.sigma, s.threshold, s.min_jump_frames, block_rows=300)
+    b = motion_graph.build_candidates(
+        X, starts, codes, s.sigma, s.threshold, s.min_jump_frames, block_rows=300, window=s.window_frames
+    )
+    ka, kb = (
+        set(zip(a.src.tolist(), a.dst.tolist(), strict=True)),
+        set(zip(b.src.tolist(), b.dst.tolist(), strict=True)),
+    )
+    assert len(ka) > 200 and len(ka ^ kb) <= 0.02 * len(ka)  # ties between near-identical 120 fps frames
+    np.testing.assert_allclose(a.clip_nearest, b.clip_nearest, atol=1e-6)
 
 
 def test_scc_leaves_no_dead_end(db):

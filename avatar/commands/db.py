@@ -177,6 +177,8 @@ def run_create(args) -> int:
     scheduler = scheduler_address(args.scheduler)
     method = "exact" if scheduler and args.candidates == "auto" else args.candidates
     read = read_clips("avatar db create", args.base, args.strict)
+    notes: list[str] = []
+    copies: dict[int, str] = {}
 
     def build(left):
         with progress_bar(f"building {os.path.basename(args.db)}", quiet=args.quiet) as bar:
@@ -189,14 +191,17 @@ def run_create(args) -> int:
                 seed=args.seed,
                 labels=_labels([f for f, _ in read.clips]),
                 left_out=left,
+                notes=notes,
+                duplicates=copies,
             )
             return bridges.connect(db)
 
     db, clips = build_from("avatar db create", read, args.strict, build)
     with written(args.db, check_database) as tmp:
         avdb.save_database(db, tmp)
+    clips = _taken(read.clips, clips, copies)
     what = f"created with {len(clips)} {'file' if len(clips) == 1 else 'files'}"
-    _print_summary(args.db, db, clips, what, given=read.given)
+    _print_summary(args.db, db, clips, what, notes, given=read.given)
     return 0
 
 
@@ -215,20 +220,35 @@ def run_add(args) -> int:
     before = database.describe_database(db)
     read = read_clips("avatar db add", args.files, args.strict)
     notes: list[str] = []
+    copies: dict[int, str] = {}
 
     def build(left):
         with progress_bar(f"adding to {os.path.basename(args.db)}", quiet=args.quiet) as bar:
             out = database.add_clips(
-                db, read.clips, progress=bar, notes=notes, labels=_labels([f for f, _ in read.clips]), left_out=left
+                db,
+                read.clips,
+                progress=bar,
+                notes=notes,
+                labels=_labels([f for f, _ in read.clips]),
+                left_out=left,
+                duplicates=copies,
             )
             return bridges.connect(out)
 
     db, clips = build_from("avatar db add", read, args.strict, build)
     with written(args.db, check_database) as tmp:
         avdb.save_database(db, tmp)
+    clips = _taken(read.clips, clips, copies)
     what = f"added {len(clips)} {'file' if len(clips) == 1 else 'files'}"
     _print_summary(args.db, db, clips, what, notes, before, given=read.given)
     return 0
+
+
+def _taken(given, used, copies: dict[int, str]):
+    """The clips that went in: those the build used (avatar.clips.build_from) and did not leave
+    out as copies of another (copies: indices into `given`; their notes say so)."""
+    used_ids = {id(c) for c in used}
+    return [c for n, c in enumerate(given) if n not in copies and id(c) in used_ids]
 
 
 def summary_lines(
@@ -247,6 +267,8 @@ def summary_lines(
         f"  {d['transitions']} transitions ({d['cross_clip_transitions']} between clips); "
         f"{d['scc_frames']} of {d['frames']} frames ({d['scc_frames'] / F:.0%}) in the graph walks use",
     ]
+    if d["candidates"]["method"] == "ann" or d["candidates"]["exact_instead"]:
+        lines.append(f"  candidates: {d['candidates']['words']}")
     if before is not None:
         lines.append(
             f"  before: {before['clips']} clips, {before['transitions']} transitions, "
@@ -342,6 +364,7 @@ def run_info(args) -> int:
         f"frames in the graph {d['scc_frames']}"
     )
     print(f"  distance: {d['metric']} ({d['joint_preset']} joints)")
+    print(f"  candidates: {d['candidates']['words']}")
     print("  transitions left after each rule:")
     for k, v in d["stages"].items():
         print(f"    {k:<13} {v:>9}  {STAGES.get(k, '')}")

@@ -20,8 +20,14 @@ from pathlib import PurePath
 
 import numpy as np
 
+from .distances import augment, gemm_distances
+
 #: A clip is "few" when less than this share of its frames is in the graph.
 FEW = 0.5
+#: Database.__dict__ key of the per-clip smallest S to another clip's frame, when a build measured
+#: it in its own blocks (engine.graph.database._append); a database read from a file has none, and
+#: the pairs are measured here where a reason needs them.
+CLIP_NEAREST = "clip_nearest"
 #: At most this many frame pairs are measured to say how far a left-out clip is from the others.
 CLOSEST_BUDGET = 200_000_000
 
@@ -32,26 +38,30 @@ def source_of(name: str) -> str:
     return p.parent.name or "."
 
 
-def _closest_ratio(db, c: int) -> float:
-    """Smallest D between a frame of clip c and a frame of another clip, over the threshold."""
+def _closest_ratio(db, c: int, rows: list | None = None) -> float:
+    """Smallest D between a frame of clip c and a frame of another clip, over the threshold:
+    from the build's own blocks when it measured them (database.CLIP_NEAREST), else measured here."""
     s = db.settings
     if not s.threshold > 0:
         return 0.0
     dmax = -db.sigma * np.log(s.threshold)
+    known = db.__dict__.get(CLIP_NEAREST)
+    if known is not None:
+        return float(known[c]) / dmax if dmax > 0 else float("inf")
     X = np.asarray(db.features, dtype=np.float32)
     a, b = int(db.starts[c]), int(db.starts[c + 1])
     other = np.ones(len(X), dtype=bool)
     other[a:b] = False
     if not other.any() or b <= a:
         return float("inf")
-    Y = X[other]
-    y2 = (Y * Y).sum(1)
+    if rows is not None and not rows:
+        rows.extend(augment(X))  # made once for every clip measured here
+    L, R = rows if rows else augment(X)
+    Y = R[other]
     best = np.inf
     for r in range(a, b, 512):
-        A = X[r : min(r + 512, b)]
-        S = (A * A).sum(1)[:, None] + y2[None, :] - np.float32(2.0) * (A @ Y.T)
-        best = min(best, float(S.min()))
-    return max(best, 0.0) / dmax if dmax > 0 else float("inf")
+        best = min(best, float(gemm_distances(L[r : min(r + 512, b)], Y).min()))
+    return best / dmax if dmax > 0 else float("inf")
 
 
 def clip_coverage(db, few: float = FEW) -> list[dict]:
@@ -62,6 +72,7 @@ def clip_coverage(db, few: float = FEW) -> list[dict]:
     if key in db.__dict__:
         return db.__dict__[key]
     budget = CLOSEST_BUDGET
+    aug: list = []  # the augmented feature rows, once a clip's closest pair is measured here
     g = db.graph
     cid = db.clip_of_frame
     cs, cd = (cid[db.cand_src], cid[db.cand_dst]) if len(db.cand_src) else (np.zeros(0, int), np.zeros(0, int))
@@ -88,8 +99,9 @@ def clip_coverage(db, few: float = FEW) -> list[dict]:
             c_out, c_in = int(cand_out[c]), int(cand_in[c])
             where = "the largest strongly connected component" if db.settings.prune == "scc" else "a cycle of the graph"
             if c_out == 0 and c_in == 0:
-                ratio = _closest_ratio(db, c) if n * db.num_frames <= budget else None
-                budget -= n * db.num_frames
+                measured = db.__dict__.get(CLIP_NEAREST) is not None
+                ratio = _closest_ratio(db, c, aug) if measured or n * db.num_frames <= budget else None
+                budget -= 0 if measured else n * db.num_frames
                 if ratio is None:
                     row["reason"] = "no transition to or from another clip passes the threshold and the other rules"
                 elif ratio >= 1.0:

@@ -13,8 +13,10 @@ inconsistent file; nothing in a file is ever executed.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import os
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, NamedTuple
@@ -28,6 +30,7 @@ from engine.errors import AvatarError
 from engine.motion import Motion
 
 from . import candidates, cleanup, contacts, distances, features, motion_graph, pruning
+from .coverage import CLIP_NEAREST
 
 FORMAT = "avatar-motion-database"
 VERSION = 2  # 2: labels per frame, the clips' source frame times, bridges (1 is still read)
@@ -67,7 +70,12 @@ class Settings:
     bridges: connect frames outside the largest strongly connected component to it with
     bridges (engine.synthesis.bridges): transitions under the looser `bridge_threshold`,
     blended over `bridge_blend_time`, kept when the blended cut's velocity jump is at most
-    `bridge_quality` x the natural 99th percentile."""
+    `bridge_quality` x the natural 99th percentile.
+
+    ann_recall, ann_nprobe: what an ANN build measured of itself: its recall estimate (the share
+    of a sample of rows' exact transitions it found) and the IVF lists each list searched; -1
+    and 0 when not measured (exact builds asked for, files from before). With candidates
+    "exact" and an ann_recall, the ANN build fell short of the target and built exact instead."""
 
     fps: float = 30.0
     sigma_factor: float = 0.1
@@ -93,6 +101,8 @@ class Settings:
     bridge_threshold: float = 1e-4
     bridge_blend_time: float = 2.0 / 3.0
     bridge_quality: float = 1.0
+    ann_recall: float = -1.0
+    ann_nprobe: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "weights", tuple((str(k), float(v)) for k, v in dict(self.weights).items()))
@@ -120,6 +130,8 @@ class Settings:
             raise ValueError("bridge_threshold must be in (0, 1)")
         if not (self.bridge_blend_time >= 0 and self.bridge_quality > 0):
             raise ValueError("bridge_blend_time must be >= 0 and bridge_quality > 0")
+        if not (-1.0 <= self.ann_recall <= 1.0) or self.ann_nprobe < 0:
+            raise ValueError("ann_recall must be in [0, 1] (or -1: not measured) and ann_nprobe >= 0")
 
     @property
     def min_jump_frames(self) -> int:
@@ -316,10 +328,13 @@ def _features(
     weights: np.ndarray,
     offsets: np.ndarray,
     parents: np.ndarray,
+    positions: np.ndarray | None = None,
 ) -> np.ndarray:
-    """The feature rows of frames on the database's skeleton (offsets, parents), per s.metric."""
+    """The feature rows of frames on the database's skeleton (offsets, parents), per s.metric.
+    positions: the frames' world joint positions on that skeleton, if already known."""
     if s.metric == "points":
-        _, positions = kinematics.forward_kinematics(rotations, root, offsets, parents)
+        if positions is None:
+            _, positions = kinematics.forward_kinematics(rotations, root, offsets, parents)
         return features.point_features(
             positions, rotations, root, starts, 1.0 / s.fps, weights, s.window_frames, s.root_weight
         )
@@ -413,8 +428,8 @@ def _walk_in_place(m: Motion, label: str) -> tuple[Motion, str | None]:
         return m, None
     root = m.root - belt[None, :] * (np.arange(m.num_frames) * m.frame_time)[:, None]
     speed = float(np.linalg.norm(belt))
-    return m.replace(
-        root=root
+    return m.with_root(
+        root
     ), f"clip {label} walks in place: given the root motion its planted feet imply ({speed:.2g}/s)"
 
 
@@ -463,31 +478,103 @@ def _prepare_all(
     progress: Progress | None = None,
     labels: ClipLabels | None = None,
     left_out: LeftOut | None = None,
-) -> tuple[list[_Row], set[str], list[str]]:
+    existing: Database | None = None,
+    duplicates: dict[int, str] | None = None,
+) -> tuple[list[_Row], set[str], list[str], list[str]]:
+    """The clips prepared (prepare_clip) as rows with their labels, the joints that flip, notes
+    to keep on the database (clips that walk in place), and notes on copies left out (`_once`).
+    left_out: as for create_database."""
     rows: list[_Row] = []
+    owner: list[int] = []
     flips: set[str] = set()
     notes: list[str] = []
-    for n, (name, motion) in enumerate(clips):
-        if progress is not None:
-            progress(0.3 * n / max(len(clips), 1), f"converting {name}")
+    unusable: set[int] = set()
+
+    def one(clip: tuple[str, Motion]) -> tuple[list[tuple[_Row, str | None]], tuple[str, ...]] | str:
+        name, motion = clip
         try:
             segs, f = prepare_clip(motion, settings)
         except ValueError as exc:  # engine.ConversionError: not a humanoid we can convert
             if left_out is None:
                 raise DatabaseError(name, f"cannot add this clip: {exc}") from exc
-            left_out.append((name, f"cannot add this clip: {exc}"))
-            continue
-        flips.update(f)
+            return f"cannot add this clip: {exc}"
         ranges = (labels or {}).get(name, ())
+        ft = float(motion.frame_time)
+        out = []
         for k, (m, rng) in enumerate(segs):
             label = name if len(segs) == 1 else f"{name}#{k}"
+            note = None
             if settings.clean:
                 m, note = _walk_in_place(m, label)
-                if note:
-                    notes.append(note)
-            ft = float(motion.frame_time)
-            rows.append(_Row(label, m, rng, ft, _row_labels(name, m.num_frames, rng, ft, settings.fps, ranges)))
-    return rows, flips, notes
+            m.positions()  # computed here, in parallel: features and contacts use them
+            row = _Row(label, m, rng, ft, _row_labels(name, m.num_frames, rng, ft, settings.fps, ranges))
+            out.append((row, note))
+        return out, f
+
+    # clips are prepared on a thread pool (numpy releases the GIL), in order as they finish
+    with ThreadPoolExecutor(min(distances.default_workers(), max(len(clips), 1))) as pool:
+        futures = [pool.submit(one, c) for c in clips]
+        try:
+            for n, fut in enumerate(futures):
+                if progress is not None:
+                    progress(0.3 * n / max(len(clips), 1), f"converting {clips[n][0]}")
+                got = fut.result()
+                if isinstance(got, str):
+                    assert left_out is not None
+                    left_out.append((clips[n][0], got))
+                    unusable.add(n)
+                    continue
+                segs, f = got
+                flips.update(f)
+                for row, note in segs:
+                    if note:
+                        notes.append(note)
+                    rows.append(row)
+                    owner.append(n)
+        except BaseException:
+            for fut in futures:
+                fut.cancel()
+            raise
+    copies: list[str] = []
+    rows, owner = _once(rows, owner, existing, copies)
+    if duplicates is not None:
+        kept = set(owner) | unusable
+        duplicates.update({n: name for n, (name, _) in enumerate(clips) if n not in kept})
+    return rows, flips, notes, copies
+
+
+def _content(rotations: np.ndarray, root: np.ndarray) -> tuple[int, str]:
+    """A clip's frames as a key: (frames, SHA-256 of its rotations and root positions)."""
+    h = hashlib.sha256()
+    for a in (rotations, root):
+        h.update(np.ascontiguousarray(a, dtype=np.float64).reshape(-1).view(np.uint8).data)
+    return len(rotations), h.hexdigest()
+
+
+def _once(rows: list[_Row], owner: list[int], db: Database | None, notes: list[str]) -> tuple[list[_Row], list[int]]:
+    """Rows whose frames are identical to those of an earlier row, or of a clip already in db,
+    go in once: the copies are left out, each with a note (a copy would only add transitions
+    of distance 0 between the same frames). Prepared frames are compared, so the same file
+    given twice, a copy under another name and a clip that is already in db all count."""
+    lengths = {r.motion.num_frames for r in rows}
+    held: dict[tuple[int, str], str] = {}
+    if db is not None:
+        for c, name in enumerate(db.clip_names):
+            a, b = int(db.starts[c]), int(db.starts[c + 1])
+            if b - a in lengths:
+                held.setdefault(_content(db.rotations[a:b], db.root[a:b]), f"{name}, already in the database")
+    out, out_owner = [], []
+    for row, n in zip(rows, owner, strict=True):
+        label, m = row.name, row.motion
+        key = _content(m.rotations, m.root)
+        if key in held:
+            same = "is given twice" if held[key] == label else f"has the same frames as {held[key]}"
+            notes.append(f"clip {label} {same}: it went in once")
+            continue
+        held[key] = label
+        out.append(row)
+        out_owner.append(n)
+    return out, out_owner
 
 
 def create_database(
@@ -500,6 +587,8 @@ def create_database(
     seed: int = 0,
     labels: ClipLabels | None = None,
     left_out: LeftOut | None = None,
+    notes: list[str] | None = None,
+    duplicates: dict[int, str] | None = None,
 ) -> Database:
     """A database from clips (a Motion, or a list of (name, Motion)); the first fixes the skeleton.
     Frames carry their clip's category (engine.labels.category) and the ranges `labels`
@@ -511,21 +600,25 @@ def create_database(
     scheduler: a Dask scheduler address for an exact build on a cluster; seed: ANN's seed.
     A max_per_frame of -1 is the default cap for the database's size (Database.graph).
     left_out: if given, a clip that cannot be converted is listed there (name, why) and the build
-    goes on without it; otherwise it stops the build (DatabaseError naming the clip)."""
+    goes on without it; otherwise it stops the build (DatabaseError naming the clip).
+    A clip whose frames are identical to an earlier clip's goes in once: notes, if given, gets
+    a line for each copy left out, and duplicates {index in clips: name} the clips left out."""
     settings = settings or Settings()
     if method not in candidates.METHODS:
         raise ValueError(f"candidates must be one of {', '.join(candidates.METHODS)}, not {method!r}")
     if method == "ann" and scheduler:
         raise ValueError("a Dask scheduler runs exact builds: use --candidates exact with --scheduler")
     clips = [(name, base)] if isinstance(base, Motion) else list(base)
-    rows, flips, notes = _prepare_all(clips, settings, progress, labels, left_out)
+    rows, flips, kept_notes, copies = _prepare_all(clips, settings, progress, labels, left_out, duplicates=duplicates)
+    if notes is not None:
+        notes.extend(copies)
     if not rows:
         raise DatabaseError(None, "the clips have no usable frames")
     m0 = rows[0].motion
-    empty = _empty(settings, m0, _weights(m0.names, settings, flips), _warnings(flips, notes))
+    empty = _empty(settings, m0, _weights(m0.names, settings, flips), _warnings(flips, kept_notes))
     rot, root, starts = _stack(empty, rows)
     settings = dataclasses.replace(settings, candidates=candidates.resolve_method(method, int(starts[-1])))
-    X = _features(rot, root, starts, settings, empty.weights, m0.offsets, m0.parents)
+    X = _features(rot, root, starts, settings, empty.weights, m0.offsets, m0.parents, _positions(rows, m0))
     sigma, from_data = _resolve_sigma(settings, X, starts)
     empty = dataclasses.replace(empty, settings=dataclasses.replace(settings, sigma=sigma, sigma_from_data=from_data))
     return _append(empty, rows, progress, X, scheduler=scheduler, seed=seed)
@@ -562,6 +655,7 @@ def add_clips(
     notes: list[str] | None = None,
     labels: ClipLabels | None = None,
     left_out: LeftOut | None = None,
+    duplicates: dict[int, str] | None = None,
 ) -> Database:
     """The database `create_database` would build from db's clips and these: [(name, Motion)]
     (labels: as for create_database; the database's bridges are dropped: find them again).
@@ -570,9 +664,15 @@ def add_clips(
     pairs that touch the new frames are computed. sigma changes when it is derived from the
     clips (the rotations metric's sigma_factor x mean distance), and the weights when an added
     clip has a flipping joint that counted so far; then every distance is computed again.
-    notes, if given, gets a plain-words line saying which happened. progress, left_out: as for create."""
+    notes, if given, gets a plain-words line saying which happened. progress, left_out: as for create.
+    A clip whose frames are identical to a clip already in db (or to an earlier one of these)
+    goes in once, as for create (notes and duplicates)."""
     s = db.settings
-    rows, flips, clip_notes = _prepare_all(list(clips), s, progress, labels, left_out)
+    rows, flips, clip_notes, copies = _prepare_all(
+        list(clips), s, progress, labels, left_out, existing=db, duplicates=duplicates
+    )
+    if notes is not None:
+        notes.extend(copies)
     db = drop_bridges(db)
     for label, m, *_ in rows:
         if tuple(m.names) != db.names or not np.array_equal(m.parents, db.parents):
@@ -589,7 +689,9 @@ def add_clips(
     same_weights = np.array_equal(weights, db.weights)
     if same_weights:
         n0 = db.num_frames
-        new = _features(rot[n0:], root[n0:], starts[db.num_clips :] - n0, s, weights, db.offsets, db.parents)
+        new = _features(
+            rot[n0:], root[n0:], starts[db.num_clips :] - n0, s, weights, db.offsets, db.parents, _positions(rows, db)
+        )
         X = np.concatenate((db.features, new)) if n0 else new
     else:
         X = _features(rot, root, starts, s, weights, db.offsets, db.parents)
@@ -597,7 +699,10 @@ def add_clips(
     if same_weights and sigma == s.sigma:
         if notes is not None:
             notes.append(f"only the distances that involve the new frames were computed (sigma stays {sigma:.4g})")
-        return _append(dataclasses.replace(db, warnings=warnings), rows, progress, X)
+        grow = dataclasses.replace(db, warnings=warnings)
+        if CLIP_NEAREST in db.__dict__:  # measured by the build that made db: the new pairs add to it
+            grow.__dict__[CLIP_NEAREST] = db.__dict__[CLIP_NEAREST]
+        return _append(grow, rows, progress, X)
     if notes is not None:
         why = (
             []
@@ -652,6 +757,14 @@ def retune(db: Database, **changes: Any) -> Database:
     return new
 
 
+def _positions(rows: list[_Row], skeleton: Motion | Database) -> np.ndarray | None:
+    """The rows' world joint positions, stacked, when every row is on `skeleton`'s offsets (they
+    were computed while preparing the clips: no second forward kinematics); else None."""
+    if all(np.array_equal(r.motion.offsets, skeleton.offsets) and r.motion.translations is None for r in rows):
+        return np.concatenate([r.motion.positions() for r in rows])
+    return None
+
+
 def _stack(db: Database, rows: list[_Row]) -> tuple[np.ndarray, np.ndarray, npt.NDArray[np.int64]]:
     rot = np.concatenate([db.rotations] + [r.motion.rotations for r in rows])
     root = np.concatenate([db.root] + [r.motion.root for r in rows])
@@ -694,7 +807,11 @@ def _append(
         base = [({n: db.labels[:, c] for c, n in enumerate(db.label_names)}, db.num_frames)]
     names, matrix = _label_matrix(base + [(r.labels, r.motion.num_frames) for r in fresh])
     assert len(X) == len(rot) == starts[-1]
+    for r in fresh:  # the features and contacts have the joint positions now: free them
+        r.motion.__dict__.pop("_fk", None)
     step = None if progress is None else (lambda f: progress(0.3 + 0.7 * f, "transitions"))
+    F = int(starts[-1])
+    cap = s.max_per_frame if s.max_per_frame >= 0 else candidates.default_cap(F)
     cand = candidates.build_candidates(
         X,
         starts,
@@ -707,7 +824,14 @@ def _append(
         new_from=db.num_frames,
         seed=seed,
         progress=step,
+        window=s.window_frames if s.metric == "points" and not s.root_weight > 0 else 0,
+        cap=cap,
     )
+    if cand.ann is not None:  # what the ANN build measured of itself, and whether it built exact instead
+        method = "exact" if cand.ann["exact_instead"] else "ann"
+        s = dataclasses.replace(
+            s, candidates=method, ann_recall=round(cand.ann["recall"], 4), ann_nprobe=cand.ann["nprobe"]
+        )
     src = np.concatenate((db.cand_src, cand.src))
     dst = np.concatenate((db.cand_dst, cand.dst))
     dist = np.concatenate((db.cand_dist, cand.dist))
@@ -715,6 +839,7 @@ def _append(
     counts = {k: int(db.counts.get(k, 0)) + int(cand.counts[k]) for k in cand.counts}
     new = dataclasses.replace(
         db,
+        settings=s,
         clip_names=db.clip_names + tuple(r.name for r in rows),
         clip_ranges=np.concatenate((db.clip_ranges, np.array([r.rng for r in rows], np.int64).reshape(-1, 2))),
         clip_frame_times=np.concatenate((db.clip_frame_times, np.array([r.frame_time for r in rows], float))),
@@ -730,6 +855,9 @@ def _append(
         counts=counts,
     )
     new.__dict__["features"] = X  # cached_property: already computed
+    near = _clip_nearest(db, cand.clip_nearest)
+    if near is not None:
+        new.__dict__[CLIP_NEAREST] = near  # the coverage report's closest pairs, from the build's own blocks
     return new
 
 
@@ -775,6 +903,44 @@ def label_summary(db: Database) -> dict[str, dict[str, int]]:
     return out
 
 
+def _clip_nearest(db: Database, found: np.ndarray | None) -> np.ndarray | None:
+    """The per-clip nearest of db plus new clips: what the build found, combined with db's own
+    when only the new pairs were computed (None when either is unknown)."""
+    if found is None:
+        return None
+    if db.num_clips == 0:
+        return found
+    old = db.__dict__.get(CLIP_NEAREST)
+    if old is None:
+        return None
+    return np.minimum(np.concatenate((old, np.full(len(found) - len(old), np.inf, np.float32))), found)
+
+
+def describe_candidates(s: Settings) -> dict:
+    """How the transitions were found, with what an ANN build measured of itself: method,
+    recall_estimate and lists_probed (None when not measured), exact_instead, and `words`."""
+    measured = s.ann_recall >= 0
+    out = {
+        "method": s.candidates,
+        "recall_estimate": s.ann_recall if measured else None,
+        "lists_probed": s.ann_nprobe if measured else None,
+        "exact_instead": bool(measured and s.candidates == "exact"),
+    }
+    if not measured:
+        out["words"] = f"{s.candidates}" + (" (every pair of frames)" if s.candidates == "exact" else "")
+    elif s.candidates == "ann":
+        out["words"] = (
+            f"ann, recall estimate {s.ann_recall:.3f} (rows checked exactly against what it found; "
+            f"{s.ann_nprobe} lists probed per list)"
+        )
+    else:
+        out["words"] = (
+            f"exact: the ANN build's recall estimate stayed at {s.ann_recall:.3f} with {s.ann_nprobe} lists "
+            f"probed, under {candidates.RECALL_TARGET:g}, so every pair was computed instead"
+        )
+    return out
+
+
 def describe_database(db: Database) -> dict:
     """Plain figures: clips, frames, transitions (final jumps), stages (rule -> jumps left),
     scc_frames (frames walks can reach), sigma, settings, per-clip rows (frames_in_graph and,
@@ -799,6 +965,7 @@ def describe_database(db: Database) -> dict:
         "scc_frames": int(g.alive.sum()),
         "sigma": db.sigma,
         "settings": db.settings.to_json(),
+        "candidates": describe_candidates(db.settings),
         "warnings": list(db.warnings),
         "coverage_warnings": coverage.warnings(rows),
         "sources": coverage.source_totals(rows),
