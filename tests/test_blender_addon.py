@@ -104,6 +104,8 @@ def test_avatar_command_lookup(tmp_path, monkeypatch):
         synth.synth_command(["avatar"], synth.SynthOptions("db.avdb", 0, 0, "o.bvh"))
     rig = synth.synth_command(["avatar"], synth.SynthOptions("db.avdb", 5, 0, "o.bvh", onto="my rig.bvh"))
     assert rig[-4:] == ["--onto", "my rig.bvh", "-o", "o.bvh"]
+    raw = synth.synth_command(["avatar"], synth.SynthOptions("db.avdb", 5, 0, "o.bvh", cleanup=False))
+    assert raw[-3:] == ["--no-cleanup", "-o", "o.bvh"] and "--no-cleanup" not in rig
 
 
 # ----------------------------------------------------------------------------- with Blender

@@ -184,7 +184,17 @@ def random_walk(db, seed: int, seconds: float) -> PlayItem:
     frames = max(2, int(round(seconds * db.settings.fps)))
     path = synthesis.random_walk(db, frames, seed=seed)
     motion = synthesis.render_path(db, path)
-    return PlayItem(motion, f"random walk, seed {seed}", segments_of_path(db, path))
+    return PlayItem(motion, f"random walk, seed {seed}", segments_of_path(db, path), path)
+
+
+def clean_feet(db, item: PlayItem):
+    """The motion of a synthesized item with its foot skating cleaned up (engine.footskate), as
+    saves write it; the motion as is when the item has no database frames."""
+    if db is None or item.frames is None or len(item.frames) == 0 or int(np.max(item.frames)) >= db.num_frames:
+        return item.motion
+    from engine.footskate import clean_path
+
+    return clean_path(db, item.frames, item.motion)[0]
 
 
 @dataclass(frozen=True)
@@ -230,9 +240,8 @@ class LiveWalk:
         """The played window (the last WINDOW_SECONDS), or the whole walk (for saving)."""
         a = 0 if whole else self.start
         motion = self.db.skeleton_motion(np.stack(self.rotations[a:]), np.stack(self.roots[a:]))
-        return PlayItem(
-            motion, f"choice mode, seed {self.seed}", segments_of_path(self.db, np.asarray(self.frames[a:]))
-        )
+        frames = np.asarray(self.frames[a:])
+        return PlayItem(motion, f"choice mode, seed {self.seed}", segments_of_path(self.db, frames), frames)
 
     def trim(self) -> int:
         """Slide the window so playback stays cheap on a long walk; returns frames dropped."""

@@ -92,6 +92,7 @@ class PlayItem:
     motion: Any  # engine.Motion
     title: str
     segments: tuple[Segment, ...] = ()
+    frames: Any = None  # synthesis: (F,) the database frame shown at each output frame
 
     def segment_at(self, frame: int) -> Segment | None:
         for s in self.segments:

@@ -1,4 +1,5 @@
-"""avatar synth DB --frames N --seed S -o OUT.bvh [--onto RIG.bvh] [--steer T:H,... | --follow PATH.json]"""
+"""avatar synth DB --frames N --seed S -o OUT.bvh [--onto RIG.bvh] [--steer T:H,... | --follow PATH.json]
+[--no-cleanup]"""
 
 from __future__ import annotations
 
@@ -46,6 +47,11 @@ def add_parser(sub) -> None:
         type=value(validate.SPEED),
         default=1.2,
         help="with --steer/--follow: walking speed asked, m/s (1.2)",
+    )
+    p.add_argument(
+        "--no-cleanup",
+        action="store_true",
+        help="leave the feet as synthesized: no footskate cleanup (which pins planted feet; docs/footskate.md)",
     )
     p.set_defaults(run=run)
 
@@ -103,10 +109,19 @@ def run(args) -> int:
             )
     path = synthesis.random_walk(db, args.frames, args.seed, args.start, args.min_dwell)
     motion = synthesis.render_path(db, path)
+    feet = ""
+    if not args.no_cleanup:  # on the maximal skeleton, before --onto writes it on a rig
+        from engine.footskate import clean_path
+
+        motion, report = clean_path(db, path, motion)
+        feet = f", {report.phrase()}"
     with written(args.output, check_bvh(motion.num_frames)) as tmp:
         say = save_motion(motion, tmp, args.onto)
     jumps = int((path[1:] != path[:-1] + 1).sum())
-    print(f"wrote {printable(args.output)}: {len(path)} frames, {motion.num_joints} joints, {jumps} transitions{say}")
+    print(
+        f"wrote {printable(args.output)}: {len(path)} frames, {motion.num_joints} joints, {jumps} transitions"
+        f"{feet}{say}"
+    )
     return 0
 
 
@@ -129,9 +144,15 @@ def _run_steering(args, db) -> int:
         if follow.length <= 0:
             raise UsageError(f"--follow {args.follow}: a path needs at least two different points to walk along")
     run, lines = scripted_run(db, steer=args.steer, follow=follow, frames=args.frames, seed=args.seed, speed=args.speed)
-    with written(args.output, check_bvh(run.motion.num_frames)) as tmp:
-        say = save_motion(run.motion, tmp, args.onto)
+    motion, feet = run.motion, ""
+    if not args.no_cleanup:  # on the maximal skeleton, before --onto writes it on a rig
+        from engine.control.runs import clean_run
+
+        motion, report = clean_run(run, db)
+        feet = f", {report.phrase()}"
+    with written(args.output, check_bvh(motion.num_frames)) as tmp:
+        say = save_motion(motion, tmp, args.onto)
     for line in lines:
         print(printable(line))
-    print(f"wrote {printable(args.output)}: {run.motion.num_frames} frames, {run.jumps} transitions{say}")
+    print(f"wrote {printable(args.output)}: {motion.num_frames} frames, {run.jumps} transitions{feet}{say}")
     return 0

@@ -28,7 +28,7 @@ import re
 import traceback
 
 import bpy
-from bpy.props import FloatProperty, IntProperty, StringProperty
+from bpy.props import BoolProperty, FloatProperty, IntProperty, StringProperty
 from bpy_extras.io_utils import ImportHelper
 
 from . import importer, synth
@@ -117,6 +117,11 @@ class IMPORT_ANIM_OT_avatar_synth(bpy.types.Operator, ImportHelper):
         subtype="FILE_PATH",
         default="",
     )
+    cleanup: BoolProperty(
+        name="Clean up foot skating",
+        description="Pin planted feet and solve the legs (footskate cleanup); off: the feet as synthesized",
+        default=True,
+    )
     bvh_path: StringProperty(
         name="Keep BVH at",
         description="Where to keep the synthesized BVH; empty: Blender's temporary folder",
@@ -127,7 +132,17 @@ class IMPORT_ANIM_OT_avatar_synth(bpy.types.Operator, ImportHelper):
 
     def draw(self, context):
         col = self.layout.column()
-        for name in ("frames", "seed", "start", "min_dwell", "onto", "extra_options", "frame_start", "bvh_path"):
+        for name in (
+            "frames",
+            "seed",
+            "start",
+            "min_dwell",
+            "onto",
+            "cleanup",
+            "extra_options",
+            "frame_start",
+            "bvh_path",
+        ):
             col.prop(self, name)
 
     def execute(self, context):
@@ -148,6 +163,7 @@ class IMPORT_ANIM_OT_avatar_synth(bpy.types.Operator, ImportHelper):
             min_dwell=self.min_dwell or None,
             extra=self.extra_options,
             onto=bpy.path.abspath(self.onto) if self.onto else "",
+            cleanup=self.cleanup,
         )
         try:
             avatar = synth.find_avatar_command(

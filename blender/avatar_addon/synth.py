@@ -29,6 +29,7 @@ class SynthOptions:
     min_dwell: int | None = None  # frames to follow a clip after a jump; None: synth's default
     extra: str = ""  # further `avatar synth` options, shell words
     onto: str = ""  # a rig (BVH) to write the motion on; empty: the maximal skeleton
+    cleanup: bool = True  # footskate cleanup (planted feet pinned); False adds --no-cleanup
 
 
 def find_avatar_command(configured: str = "", fallback: str = "") -> list[str]:
@@ -62,7 +63,8 @@ def find_avatar_command(configured: str = "", fallback: str = "") -> list[str]:
 
 
 def synth_command(avatar: list[str], opts: SynthOptions) -> list[str]:
-    """`avatar synth DB --frames N --seed S [--start F] [--min-dwell D] [--onto RIG.bvh] -o OUT.bvh [extra...]`."""
+    """`avatar synth DB --frames N --seed S [--start F] [--min-dwell D] [--onto RIG.bvh] [--no-cleanup]
+    -o OUT.bvh [extra...]`."""
     if opts.frames < 1:
         raise SynthError(f"frames must be at least 1, not {opts.frames}")
     more = []
@@ -72,6 +74,8 @@ def synth_command(avatar: list[str], opts: SynthOptions) -> list[str]:
         more += ["--min-dwell", str(opts.min_dwell)]
     if opts.onto:
         more += ["--onto", opts.onto]
+    if not opts.cleanup:
+        more += ["--no-cleanup"]
     try:
         extra = shlex.split(opts.extra)
     except ValueError as exc:

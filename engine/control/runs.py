@@ -25,6 +25,7 @@ from .matching import MatchingDatabase, wrap_angle
 from .paths import Path, path_heading_at
 
 if TYPE_CHECKING:
+    from engine.footskate import FootskateReport
     from engine.graph.database import Database
 
 
@@ -179,4 +180,25 @@ def scripted_run(
     return run, lines
 
 
-__all__ = ["SteeringRun", "parse_steer_schedule", "steer_run", "follow_run", "scripted_run"]
+def clean_run(
+    run: SteeringRun, source: Database | MatchingDatabase | Sequence[tuple[str, Motion]]
+) -> tuple[Motion, FootskateReport]:
+    """Footskate cleanup (engine.footskate) of a recorded run: the contacts of the clips'
+    frames it played (engine.control.goal.controller_feet) as the prior, its jumps as the cuts,
+    the clips' knee bends as the range. Returns (Motion, engine.footskate.FootskateReport)."""
+    from engine.footskate import clean, knee_range
+
+    from .goal import controller_feet
+    from .matching import matching_database_for
+
+    db = matching_database_for(source)
+    feet = controller_feet(db)
+    contacts = np.zeros((len(run.frames), 2), bool) if feet is None else feet.contacts[run.frames]
+    bends = db.__dict__.get("_knee_range")
+    if bends is None:
+        t = db.template
+        bends = db.__dict__["_knee_range"] = knee_range(db.rotations, t.names, t.parents, t.offsets)
+    return clean(run.motion, contacts, run.frames, bends)
+
+
+__all__ = ["SteeringRun", "parse_steer_schedule", "steer_run", "follow_run", "scripted_run", "clean_run"]

@@ -94,3 +94,19 @@ def foot_skating(positions: np.ndarray, contacts: np.ndarray, feet: list[tuple[i
         "p95_speed": float(np.percentile(s, 95)) if len(s) else 0.0,
         "contact_fraction": float(contacts.mean()) if contacts.size else 0.0,
     }
+
+
+def planted_toe_speeds(positions: np.ndarray, toes, frame_time: float, fraction: float = 0.2) -> np.ndarray:
+    """Speeds (units per second) of each toe joint over the frames it is planted, a toe
+    counting as planted while it is in its lowest `fraction` of heights over the motion (the
+    step into a frame counts when the frame is planted). positions (F, J, 3) world, +Y up;
+    toes: joint indices. The footskate measure of docs/footskate.md."""
+    out = []
+    for t in toes:
+        p = np.asarray(positions)[:, t]
+        if len(p) < 2:
+            continue
+        planted = p[:, 1] <= np.percentile(p[:, 1], 100.0 * fraction)
+        v = np.sqrt((np.diff(p, axis=0) ** 2).sum(axis=1)) / frame_time
+        out.append(v[planted[1:]])
+    return np.concatenate(out) if out else np.zeros(0)

@@ -250,8 +250,8 @@ class SynthesisScreen(Screen):
                 return
             import engine
 
-            try:
-                motion, keep = item.motion, False
+            try:  # feet cleaned on the maximal skeleton, then onto the rig
+                motion, keep = graph.clean_feet(self.database, item), False
                 if rig:
                     from engine.retarget.rig import onto
 

@@ -1,0 +1,148 @@
+"""Footplants: which frames each foot is planted in, the point it is planted on, and where it
+is pinned.
+
+Contacts. The database's contacts (engine.graph.contacts, found on each source clip) are the
+prior: what the source frames shown were doing. They are refined on the output motion: a foot
+stays planted only while its lowest point (ankle or toe) is near the output's own ground level,
+gaps of a frame or two inside a contact are closed, and contacts shorter than `min_frames` are
+dropped. Speed is not asked of the output: a foot sliding at a cut is the case to fix.
+
+The planted point. A foot rolls over a contact: it lands on the heel, stands flat, and leaves
+from the toe. The point pinned is a mix of the ankle and the toe, each measured from its own
+ground level: all ankle while the toe is higher (heel strike), all toe while the ankle is higher
+(heel off), half of each while the foot is flat. Over a real contact that point stays put.
+
+Pins. Each contact pins its point to one position: the point's mean over the contact or its
+first position, whichever is nearer where the point is at the first cut (transition) inside the
+contact (the mean when no cut falls inside it). Frames of the contact move the whole foot by
+pin - point. Around contacts the displacement blends: across a short gap it goes smoothly from
+one contact's to the next's; otherwise it fades in and out over `blend` frames.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.ndimage import maximum_filter1d
+
+
+def runs(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Starts and stops of the runs of True in a (F,) bool array."""
+    d = np.diff(np.concatenate(([0], c.astype(np.int8), [0])))
+    return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+
+
+def tidy(c: np.ndarray, close: int, min_frames: int) -> np.ndarray:
+    """Contacts with gaps of at most `close` frames filled and runs shorter than `min_frames` dropped."""
+    c = np.asarray(c, bool).copy()
+    starts, stops = runs(c)
+    for s, e in zip(stops[:-1], starts[1:], strict=True):
+        if e - s <= close:
+            c[s:e] = True
+    starts, stops = runs(c)
+    for s, e in zip(starts, stops, strict=True):
+        if e - s < min_frames:
+            c[s:e] = False
+    return c
+
+
+def grounded(y: np.ndarray, percentile: float = 5.0) -> np.ndarray:
+    """Heights (F, ...) above their own ground level (per column, a low percentile)."""
+    return y - np.percentile(y, percentile, axis=0)
+
+
+def refine(
+    prior: np.ndarray,
+    point: np.ndarray,
+    height: float,
+    speed: float,
+    frame_time: float,
+    extend: int = 0,
+    close: int = 2,
+    min_frames: int = 3,
+) -> np.ndarray:
+    """(F,) contacts of one point (heel or toe; point (F, 3) world): the prior where the
+    output's point is within `height` of its ground level, and up to `extend` frames either
+    side of it where the point is also slower than `speed` in the output; tidied."""
+    c = np.asarray(prior, bool)
+    low = grounded(point[:, 1]) < height
+    if extend > 0:
+        v = np.zeros(len(point))
+        v[1:] = np.linalg.norm(np.diff(point, axis=0), axis=-1) / frame_time
+        slow = np.maximum(v, np.concatenate((v[1:], [0.0]))) < speed
+        near = maximum_filter1d(c.astype(np.int8), size=2 * extend + 1, mode="constant").astype(bool)
+        c = c | (near & slow)
+    return tidy(c & low, close, min_frames)
+
+
+def pins(point: np.ndarray, starts: np.ndarray, stops: np.ndarray, cuts: np.ndarray) -> np.ndarray:
+    """(n, 3) one position per contact [starts, stops): across the ground, its mean, or its
+    first position when that is nearer where the point is at the first cut inside the contact;
+    its height, the lowest the point gets over the contact (where it stands on the floor)."""
+    if len(starts) == 0:
+        return np.zeros((0, 3))
+    cs = np.concatenate((np.zeros((1, 3)), np.cumsum(point, axis=0)))
+    mean = (cs[stops] - cs[starts]) / (stops - starts)[:, None]
+    first = point[starts]
+    out = mean.copy()
+    if len(cuts):
+        k = np.searchsorted(cuts, starts, side="right")  # first cut after each start
+        c = cuts[np.minimum(k, len(cuts) - 1)]
+        has = (k < len(cuts)) & (c < stops)
+        at = point[c]
+        near_first = has & (np.linalg.norm(first - at, axis=-1) < np.linalg.norm(mean - at, axis=-1))
+        out[near_first] = first[near_first]
+    edges = np.column_stack((starts, stops)).ravel()
+    edges = edges[:-1] if edges[-1] >= len(point) else edges
+    out[:, 1] = np.minimum.reduceat(point[:, 1], edges)[::2]
+    return out
+
+
+def one_floor(pinned: np.ndarray, percentile: float, tolerance: float) -> np.ndarray:
+    """Pins (n, 3) with the heights within `tolerance` of their `percentile` set to it: contacts
+    on one floor stand on one level (a step or a stair, farther off, keeps its own)."""
+    out = np.array(pinned, dtype=float)
+    if len(out):
+        level = float(np.percentile(out[:, 1], percentile))
+        out[np.abs(out[:, 1] - level) < tolerance, 1] = level
+    return out
+
+
+def _smooth(u: np.ndarray) -> np.ndarray:
+    """The quintic smoothstep on [0, 1] (zero first and second derivatives at both ends)."""
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+
+
+def displacement(
+    point: np.ndarray, starts: np.ndarray, stops: np.ndarray, pinned: np.ndarray, blend: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """(F, 3) how far to move the foot, and (F,) its weight (1 in a contact, fading outside).
+
+    In a contact: pin - point. Outside, each contact's last displacement fades out over the
+    `blend` frames after it and the next contact's first fades in over the `blend` frames
+    before it (along the quintic smoothstep, so the foot's path keeps its acceleration finite);
+    where the two overlap, they add."""
+    F = len(point)
+    d = np.zeros((F, 3))
+    w = np.zeros(F)
+    if len(starts) == 0:
+        return d, w
+    t = np.arange(F)
+    n = max(int(blend), 1) + 1
+    k = np.searchsorted(starts, t, side="right") - 1  # the contact at or before each frame
+    on = (k >= 0) & (t < stops[np.maximum(k, 0)])
+    d[on] = pinned[k[on]] - point[on]
+    w[on] = 1.0
+    off = ~on
+    after = off & (k >= 0)  # frames after a contact's end
+    kp = k[after]
+    f_out = 1.0 - _smooth((t[after] - (stops[kp] - 1)) / n)
+    d[after] += f_out[:, None] * (pinned[kp] - point[stops[kp] - 1])
+    w[after] = f_out
+    kn = k + 1
+    before = off & (kn < len(starts))
+    kn = kn[before]
+    f_in = 1.0 - _smooth((starts[kn] - t[before]) / n)
+    d[before] += f_in[:, None] * (pinned[kn] - point[starts[kn]])
+    w[before] = np.maximum(w[before], f_in)
+    return d, w
