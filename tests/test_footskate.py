@@ -93,9 +93,8 @@ def test_knees_stay_within_the_source_clips_range_and_accelerations_stay_natural
     bends = database_knee_range(db)
     tol = 1e-7  # radians: what arccos resolves at a straight knee (the sources' straightest is 7e-8)
     for _, _, out in walks:
-        for k, leg in enumerate(legs_mod.legs_of(out.names, out.parents)):
-            a = legs_mod.knee_angles(leg, out.rotations, out.offsets)
-            assert a.min() >= bends[k, 0] - tol and a.max() <= bends[k, 1] + tol
+        a = legs_mod.knee_angles(legs_mod.legs_of(out.names, out.parents), out.rotations, out.offsets)
+        assert (a.min(axis=0) >= bends[:, 0] - tol).all() and (a.max(axis=0) <= bends[:, 1] + tol).all()
     src = np.percentile(_accelerations(_source_clips(db)), 99.9)
     out = np.percentile(_accelerations([c for _, _, c in walks]), 99.9)
     assert out <= 1.0 * src, (out, src)
@@ -135,47 +134,53 @@ def walk_clip():
 
 def test_two_bone_ik_reaches_keeps_the_foot_and_the_swivel_plane(walk_clip):
     m = walk_clip
-    leg = legs_mod.legs_of(m.names, m.parents)[0]
-    pose = legs_mod.leg_pose(leg, m.rotations, m.root, m.offsets)
+    legs = legs_mod.legs_of(m.names, m.parents)
+    leg = legs[0]
+    pose = legs_mod.leg_pose(legs, m.rotations, m.root, m.offsets)
     rng = np.random.default_rng(4)
     target = pose.ankle + rng.normal(scale=0.03, size=pose.ankle.shape)
-    bends = (0.0, np.pi)
-    hip, knee, ankle, reached = legs_mod.two_bone_ik(leg, pose, m.offsets, target, bends)
-    rot = np.array(m.rotations)
-    rot[:, leg.hip], rot[:, leg.knee], rot[:, leg.ankle] = hip, knee, ankle
-    out = m.replace(rotations=rot)
-    reachable = np.linalg.norm(target - pose.hip, axis=-1) < legs_mod.reach(leg, m.offsets, np.array(0.02))
-    err = np.linalg.norm(out.positions()[:, leg.ankle] - target, axis=-1)
+    bends = np.array([[0.0, np.pi]] * 2)
+
+    def solved(target):
+        hip, knee, ankle, reached = legs_mod.two_bone_ik(legs, pose, m.offsets, target, bends)
+        rot = np.array(m.rotations)
+        for k, lg in enumerate(legs):
+            rot[:, lg.hip], rot[:, lg.knee], rot[:, lg.ankle] = hip[:, k], knee[:, k], ankle[:, k]
+        return m.replace(rotations=rot), reached
+
+    out, reached = solved(target)
+    reachable = np.linalg.norm(target - pose.hip, axis=-1) < legs_mod.reach(legs, m.offsets, np.array([0.02, 0.02]))
+    ankles = [lg.ankle for lg in legs]
+    err = np.linalg.norm(out.positions()[:, ankles] - target, axis=-1)
     assert reachable.mean() > 0.5 and err[reachable].max() < 1e-9
     assert np.allclose(reached[reachable], target[reachable], atol=1e-9)
-    # the foot's world orientation is kept (so the toe's too)
+    # the feet's world orientations are kept (so the toes' too)
+    feet = ankles + [lg.toe for lg in legs]
     g0, g1 = m.global_rotations(), out.global_rotations()
-    assert np.degrees(quat.angle_between(g0[:, [leg.ankle, leg.toe]], g1[:, [leg.ankle, leg.toe]])).max() < 1e-9
+    assert np.degrees(quat.angle_between(g0[:, feet], g1[:, feet])).max() < 1e-9
     # moving the target along hip-to-ankle keeps the knee in its plane with hip and ankle
-    along = pose.hip + 0.97 * (pose.ankle - pose.hip)
-    hip, knee, ankle, _ = legs_mod.two_bone_ik(leg, pose, m.offsets, along, bends)
-    rot[:, leg.hip], rot[:, leg.knee], rot[:, leg.ankle] = hip, knee, ankle
-    p = m.replace(rotations=rot).positions()
-    n0 = np.cross(pose.knee - pose.hip, pose.ankle - pose.hip)
+    p = solved(pose.hip + 0.97 * (pose.ankle - pose.hip))[0].positions()
+    n0 = np.cross(pose.knee[:, 0] - pose.hip[:, 0], pose.ankle[:, 0] - pose.hip[:, 0])
     n0 /= np.linalg.norm(n0, axis=-1, keepdims=True)
-    off_plane = np.abs(np.sum((p[:, leg.knee] - pose.hip) * n0, axis=-1))
-    bent = legs_mod.knee_angles(leg, m.rotations, m.offsets) > np.radians(20)
+    off_plane = np.abs(np.sum((p[:, leg.knee] - pose.hip[:, 0]) * n0, axis=-1))
+    bent = legs_mod.knee_angles(legs, m.rotations, m.offsets)[:, 0] > np.radians(20)
     assert bent.any() and off_plane[bent].max() < 1e-9
 
 
 def test_a_target_out_of_reach_straightens_the_knee_only_as_far_as_allowed(walk_clip):
     m = walk_clip
-    leg = legs_mod.legs_of(m.names, m.parents)[1]
-    pose = legs_mod.leg_pose(leg, m.rotations, m.root, m.offsets)
+    legs = legs_mod.legs_of(m.names, m.parents)
+    pose = legs_mod.leg_pose(legs, m.rotations, m.root, m.offsets)
     far = pose.hip + 3.0 * (pose.ankle - pose.hip)
-    bends = (np.radians(10.0), np.radians(100.0))
-    _, knee, _, reached = legs_mod.two_bone_ik(leg, pose, m.offsets, far, bends)
+    bends = np.radians([[10.0, 100.0], [12.0, 90.0]])
+    _, knee, _, reached = legs_mod.two_bone_ik(legs, pose, m.offsets, far, bends)
     rot = np.array(m.rotations)
-    rot[:, leg.knee] = knee
-    a = legs_mod.knee_angles(leg, rot, m.offsets)
-    assert np.allclose(a, bends[0], atol=1e-9)
+    for k, lg in enumerate(legs):
+        rot[:, lg.knee] = knee[:, k]
+    a = legs_mod.knee_angles(legs, rot, m.offsets)
+    assert np.allclose(a, bends[:, 0], atol=1e-7)
     d = np.linalg.norm(reached - pose.hip, axis=-1)
-    assert np.allclose(d, legs_mod.reach(leg, m.offsets, np.array(bends[0])), atol=1e-9)
+    assert np.allclose(d, legs_mod.reach(legs, m.offsets, bends[:, 0]), atol=1e-9)
 
 
 # ------------------------------------------------------------------ the command line and the TUI

@@ -93,24 +93,22 @@ def knee_range(motion_or_rotations, names=None, parents=None, offsets=None) -> n
         rotations, names, parents, offsets = m.rotations, m.names, m.parents, m.offsets
     else:
         rotations = motion_or_rotations
-    out = []
-    for leg in legs_mod.legs_of(names, parents):
-        a = legs_mod.knee_angles(leg, rotations, np.asarray(offsets, float))
-        out.append((float(a.min()), float(a.max())) if len(a) else (0.0, np.pi))
-    return np.array(out, dtype=float).reshape(-1, 2)
+    legs = legs_mod.legs_of(names, parents)
+    if not legs or len(rotations) == 0:
+        return np.tile([0.0, np.pi], (len(legs), 1))
+    a = legs_mod.knee_angles(legs, rotations, np.asarray(offsets, float))
+    return np.stack((a.min(axis=0), a.max(axis=0)), axis=1)
 
 
 def _lowering(targets, hips, reach, weights, cap) -> np.ndarray:
-    """(F,) how far to lower the root so every weighted target is within reach of its hip."""
-    need = np.zeros(len(hips[0]))
-    for t, h, r, w in zip(targets, hips, reach, weights, strict=True):
-        v = t - h
-        h2 = v[:, 0] ** 2 + v[:, 2] ** 2
-        r2 = r * r
-        ok = h2 < r2
-        n = np.where(ok, -v[:, 1] - np.sqrt(np.where(ok, r2 - h2, 0.0)), cap)
-        need = np.maximum(need, np.where(w > 0, np.clip(n, 0.0, cap), 0.0))
-    return need
+    """(F,) how far to lower the root so every weighted target (F, legs, 3) is within `reach`
+    (legs,) of its hip (F, legs, 3)."""
+    v = targets - hips
+    h2 = v[..., 0] ** 2 + v[..., 2] ** 2
+    r2 = reach * reach
+    ok = h2 < r2
+    n = np.where(ok, -v[..., 1] - np.sqrt(np.where(ok, r2 - h2, 0.0)), cap)
+    return np.where(weights > 0, np.clip(n, 0.0, cap), 0.0).max(axis=1)
 
 
 def _smooth_cover(need: np.ndarray, n: int) -> np.ndarray:
@@ -122,6 +120,61 @@ def _smooth_cover(need: np.ndarray, n: int) -> np.ndarray:
     out = maximum_filter1d(need, size=2 * (m - 1) + 1, mode="nearest")
     out = uniform_filter1d(out, size=m, mode="nearest")
     return uniform_filter1d(out, size=m, mode="nearest")
+
+
+def _skeleton(motion: Motion) -> tuple[tuple[legs_mod.Leg, ...], list[int], float]:
+    """The legs, each leg's column in the contacts (foot_joints order; -1: none) and the leg
+    length, kept per skeleton."""
+    key = (motion.names, motion.parents.tobytes(), motion.offsets.tobytes())
+    hit = _SKELETONS.get(key)
+    if hit is None:
+        legs = legs_mod.legs_of(motion.names, motion.parents)
+        ankles = [a for a, _ in foot_joints(motion.names)]
+        cols = [ankles.index(leg.ankle) if leg.ankle in ankles else -1 for leg in legs]
+        hit = (legs, cols, leg_length(motion.names, motion.parents, motion.offsets))
+        if len(_SKELETONS) > 16:
+            _SKELETONS.clear()
+        _SKELETONS[key] = hit
+    return hit
+
+
+_SKELETONS: dict[tuple, tuple[tuple[legs_mod.Leg, ...], list[int], float]] = {}
+
+
+def _plant(s: FootskateSettings, poses: legs_mod.LegPose, prior, cuts, frame_time: float, L: float):
+    """Contacts, pins and displacements of every heel and toe at once: the tracks (heel and
+    toe of each leg) run end to end, apart by enough padding that nothing crosses between them.
+    Returns the ankle targets (F, legs, 3), the weights (F, legs), the contacts and the frames
+    each toe is fully pinned in (F, legs)."""
+    F, nl = poses.ankle.shape[:2]
+    T = 2 * nl
+    n_blend = max(1, int(round(s.blend_time / frame_time)))
+    n_extend = int(round(s.extend_time / frame_time))
+    P = n_blend + n_extend + 3
+    pts = np.stack((poses.ankle, poses.toe), axis=2).reshape(F, T, 3)
+    heights = plants.grounded(pts[..., 1])  # (F, T)
+    low = heights < (np.tile([s.heel_height, s.toe_height], nl) * L)
+    pts = pts.transpose(1, 0, 2)
+    point = np.concatenate((pts, np.repeat(pts[:, -1:], P, axis=1)), axis=1).reshape(-1, 3)
+    pad = np.zeros((T, P), bool)
+    low = np.concatenate((low.T, pad), axis=1).ravel()
+    pri = np.concatenate((np.repeat(np.asarray(prior, bool).T, 2, axis=0), pad), axis=1).ravel()
+    c = plants.refine(pri, point, low, s.extend_speed * L, frame_time, n_extend)
+    starts, stops = plants.runs(c)
+    offsets = np.arange(T) * (F + P)
+    pinned = plants.pins(point, starts, stops, (np.asarray(cuts)[None, :] + offsets[:, None]).ravel())
+    if s.one_floor:
+        track = starts // (F + P)
+        for t in range(T):
+            sel = track == t
+            pinned[sel] = plants.one_floor(pinned[sel], s.floor_percentile, s.floor_tolerance * L)
+    d, w = plants.displacement(point, starts, stops, pinned, n_blend)
+    d = d.reshape(T, F + P, 3)[:, :F].transpose(1, 0, 2).reshape(F, nl, 2, 3)
+    w = w.reshape(T, F + P)[:, :F].T.reshape(F, nl, 2)
+    dh, dt = d[:, :, 0], d[:, :, 1]
+    wh, wt = w[:, :, 0], w[:, :, 1]
+    targets = poses.ankle + dt + (1.0 - wt)[..., None] * dh
+    return targets, np.maximum(wh, wt), c.reshape(T, F + P)[:, :F], wt >= 1.0
 
 
 def clean(
@@ -138,68 +191,46 @@ def clean(
     frame, whose jumps are the cuts (None: no cuts known); bend_range (legs, 2) the knee bends
     allowed (knee_range of the source clips; None: the motion's own)."""
     s = settings or FootskateSettings()
-    legs = legs_mod.legs_of(motion.names, motion.parents)
     F = motion.num_frames
+    legs, cols, L = _skeleton(motion)
     if not legs:
         return motion, FootskateReport(note="footskate cleanup: no legs found (UpLeg, Leg, Foot, ToeBase), left as is")
     if motion.translations is not None:
         return motion, FootskateReport(note="footskate cleanup: joints with moving offsets, left as is")
     if F < 3:
         return motion, FootskateReport(note="footskate cleanup: too few frames, left as is")
-    offsets = motion.offsets
-    rot = motion.rotations
-    root = motion.root
-    poses = [legs_mod.leg_pose(leg, rot, root, offsets) for leg in legs]
-    ankles = [a for a, _ in foot_joints(motion.names)]
-    prior = np.asarray(contacts, bool)
-    cols = [ankles.index(leg.ankle) if leg.ankle in ankles else -1 for leg in legs]
-    prior = np.stack([prior[:, c] if 0 <= c < prior.shape[1] else np.zeros(F, bool) for c in cols], axis=1)
-    L = leg_length(motion.names, motion.parents, offsets)
+    offsets, rot = motion.offsets, motion.rotations
+    poses = legs_mod.leg_pose(legs, rot, motion.root, offsets)
+    given = np.asarray(contacts, bool).reshape(F, -1)
+    prior = np.zeros((F, len(legs)), bool)
+    for k, col in enumerate(cols):
+        if 0 <= col < given.shape[1]:
+            prior[:, k] = given[:, col]
     cuts = np.zeros(0, np.int64)
     if frames is not None:
         fr = np.asarray(frames, np.int64)
         cuts = np.flatnonzero(fr[1:] != fr[:-1] + 1) + 1
+    bends = knee_range(motion) if bend_range is None else np.asarray(bend_range, float).reshape(len(legs), 2)
+    targets, weights, contact, toe_pinned = _plant(s, poses, prior, cuts, motion.frame_time, L)
     n_blend = max(1, int(round(s.blend_time / motion.frame_time)))
-    n_extend = int(round(s.extend_time / motion.frame_time))
-    bends = knee_range(motion) if bend_range is None else np.asarray(bend_range, float).reshape(-1, 2)
-    targets, weights, count, planted, toe_planted = [], [], 0, 0, []
-    for k, p in enumerate(poses):
-        moves = []
-        for point, height in ((p.ankle, s.heel_height), (p.toe, s.toe_height)):
-            c = plants.refine(prior[:, k], point, height * L, s.extend_speed * L, motion.frame_time, n_extend)
-            starts, stops = plants.runs(c)
-            pinned = plants.pins(point, starts, stops, cuts)
-            if s.one_floor:
-                pinned = plants.one_floor(pinned, s.floor_percentile, s.floor_tolerance * L)
-            moves.append(plants.displacement(point, starts, stops, pinned, n_blend))
-            count += len(starts)
-            planted += int(c.sum())
-        (dh, wh), (dt, wt) = moves
-        toe_planted.append(wt >= 1.0)
-        targets.append(p.ankle + dt + (1.0 - wt)[:, None] * dh)
-        weights.append(np.maximum(wh, wt))
-    reach = [float(legs_mod.reach(leg, offsets, np.array(bends[k][0]))) for k, leg in enumerate(legs)]
-    need = _lowering(targets, [p.hip for p in poses], reach, weights, s.max_lowering * L)
-    drop = _smooth_cover(need, n_blend)
-    down = np.zeros((F, 3))
-    down[:, 1] = -drop
+    reach = legs_mod.reach(legs, offsets, bends[:, 0])
+    drop = _smooth_cover(_lowering(targets, poses.hip, reach, weights, s.max_lowering * L), n_blend)
+    hip, knee, ankle, reached = legs_mod.two_bone_ik(legs, poses.lowered(drop), offsets, targets, bends)
+    ids = [j for part in ("hip", "knee", "ankle") for j in (getattr(leg, part) for leg in legs)]
+    new = np.concatenate((hip, knee, ankle), axis=1)  # (F, 3 legs, 4), in the order of ids
+    new = np.where((np.sum(new * rot[:, ids], axis=-1) < 0.0)[..., None], -new, new)  # the input's hemisphere
     out_rot = np.array(rot, dtype=float)
-    unreached = 0
-    for k, (leg, p) in enumerate(zip(legs, poses, strict=True)):
-        low = legs_mod.LegPose(
-            p.parent_rot, p.hip_rot, p.knee_rot, p.ankle_rot, p.hip + down, p.knee + down, p.ankle + down, p.toe + down
-        )
-        hip, knee, ankle, reached = legs_mod.two_bone_ik(leg, low, offsets, targets[k], (bends[k][0], bends[k][1]))
-        for j, q in ((leg.hip, hip), (leg.knee, knee), (leg.ankle, ankle)):
-            flip = np.sum(q * rot[:, j], axis=-1) < 0.0
-            q[flip] *= -1.0
-            out_rot[:, j] = q
-        miss = np.linalg.norm(reached - targets[k], axis=-1)
-        unreached += int(np.count_nonzero((miss > 1e-3 * L) & toe_planted[k]))
-    out_root = np.array(root, dtype=float)
+    out_rot[:, ids] = new
+    miss = np.sqrt(((reached - targets) ** 2).sum(axis=-1))
+    out_root = np.array(motion.root, dtype=float)
     out_root[:, 1] -= drop
+    starts, _ = plants.runs(contact.ravel())
     report = FootskateReport(
-        count, planted, int(np.count_nonzero(drop > 1e-9 * L)), float(drop.max(initial=0.0)), unreached
+        len(starts),
+        int(contact.sum()),
+        int(np.count_nonzero(drop > 1e-9 * L)),
+        float(drop.max(initial=0.0)),
+        int(np.count_nonzero((miss > 1e-3 * L) & toe_pinned)),
     )
     return motion.replace(rotations=out_rot, root=out_root), report
 

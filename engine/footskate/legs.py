@@ -1,6 +1,7 @@
 """The legs of a skeleton, their forward kinematics, knee angles and the analytic two-bone IK.
 
-A leg is four joints found by name (engine.graph.features.canonical_joint_name): the hip (the
+Every function takes the legs together (a tuple of `Leg`) and works on (F, legs, ...) arrays, so
+a pass costs the same few numpy calls for both legs. A leg is four joints found by name (engine.graph.features.canonical_joint_name): the hip (the
 upper leg, `LeftUpLeg`), the knee (`LeftLeg`), the ankle (`LeftFoot`) and the toe
 (`LeftToeBase`), each the parent of the next. Only those four and the joints from the root down
 to the hip are ever evaluated, so a pass over a leg costs a few numpy calls on (F,) arrays,
@@ -20,7 +21,9 @@ the foot's and the toe's, is kept.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -29,6 +32,9 @@ from engine.graph.features import canonical_joint_name
 from engine.kinematics import rotate_fast
 
 SIDES = ("Left", "Right")
+
+#: knee bends (radians) below which the plane of thigh and shin gives way to the reference axis
+STRAIGHT = (np.radians(5.0), np.radians(20.0))
 
 
 @dataclass(frozen=True)
@@ -43,8 +49,8 @@ class Leg:
     above: tuple[int, ...]
 
 
-def legs_of(names, parents) -> tuple[Leg, ...]:
-    """The skeleton's legs (left, right) that have all four joints in one chain; () when none."""
+@lru_cache(maxsize=64)
+def _legs(names: tuple[str, ...], parents: tuple[int, ...]) -> tuple[Leg, ...]:
     canon = [canonical_joint_name(n) for n in names]
     out = []
     for side in SIDES:
@@ -63,10 +69,15 @@ def legs_of(names, parents) -> tuple[Leg, ...]:
     return tuple(out)
 
 
+def legs_of(names, parents) -> tuple[Leg, ...]:
+    """The skeleton's legs (left, right) that have all four joints in one chain; () when none."""
+    return _legs(tuple(names), tuple(int(p) for p in parents))
+
+
 @dataclass(frozen=True)
 class LegPose:
-    """World rotations (F, 4) and positions (F, 3) of a leg's joints; `parent_rot` is the hip's
-    parent's world rotation."""
+    """World rotations (F, legs, 4) and positions (F, legs, 3) of the legs' joints;
+    `parent_rot` is each hip's parent's world rotation."""
 
     parent_rot: np.ndarray
     hip_rot: np.ndarray
@@ -77,45 +88,106 @@ class LegPose:
     ankle: np.ndarray
     toe: np.ndarray
 
+    def lowered(self, drop: np.ndarray) -> LegPose:
+        """The same pose with the root `drop` (F,) lower."""
+        d = np.zeros(self.hip.shape[:1] + (1, 3))
+        d[:, 0, 1] = -np.asarray(drop, float)
+        return LegPose(
+            self.parent_rot,
+            self.hip_rot,
+            self.knee_rot,
+            self.ankle_rot,
+            self.hip + d,
+            self.knee + d,
+            self.ankle + d,
+            self.toe + d,
+        )
 
-def leg_pose(leg: Leg, rotations: np.ndarray, root: np.ndarray, offsets: np.ndarray) -> LegPose:
-    """Forward kinematics of one leg: rotations (F, J, 4) local, root (F, 3) world."""
-    g = rotations[:, leg.above[0]]
-    p = np.asarray(root, float)
-    for j in leg.above[1:]:
-        p = p + rotate_fast(g, np.broadcast_to(offsets[j], p.shape))
-        g = quat.mul(g, rotations[:, j])
-    hip = p + rotate_fast(g, np.broadcast_to(offsets[leg.hip], p.shape))
-    gh = quat.mul(g, rotations[:, leg.hip])
-    knee = hip + rotate_fast(gh, np.broadcast_to(offsets[leg.knee], p.shape))
-    gk = quat.mul(gh, rotations[:, leg.knee])
-    ankle = knee + rotate_fast(gk, np.broadcast_to(offsets[leg.ankle], p.shape))
-    ga = quat.mul(gk, rotations[:, leg.ankle])
-    toe = ankle + rotate_fast(ga, np.broadcast_to(offsets[leg.toe], p.shape))
+
+def _ids(legs: Sequence[Leg], part: str) -> list[int]:
+    return [getattr(leg, part) for leg in legs]
+
+
+def leg_pose(legs: Sequence[Leg], rotations: np.ndarray, root: np.ndarray, offsets: np.ndarray) -> LegPose:
+    """Forward kinematics of the legs: rotations (F, J, 4) local, root (F, 3) world."""
+    F = len(rotations)
+    # one pass over the (F, J, 4) array for every joint needed: the gathers are memory-bound
+    need = sorted({j for leg in legs for j in leg.above + (leg.hip, leg.knee, leg.ankle)})
+    col = {j: n for n, j in enumerate(need)}
+    sub = np.ascontiguousarray(np.asarray(rotations)[:, need])
+
+    def rot(js) -> np.ndarray:
+        return sub[:, [col[j] for j in js]]
+
+    depth = {len(leg.above) for leg in legs}
+    if len(depth) == 1:  # the usual case: one level of the chain for all legs at a time
+        chain = list(zip(*(leg.above for leg in legs), strict=True))
+        g = rot(chain[0])
+        p = np.broadcast_to(np.asarray(root, float)[:, None], (F, len(legs), 3))
+        for level in chain[1:]:
+            p = p + rotate_fast(g, np.broadcast_to(offsets[list(level)], p.shape))
+            g = quat.mul(g, rot(level))
+    else:
+        gs, ps = [], []
+        for leg in legs:
+            gl, pl = sub[:, col[leg.above[0]]], np.asarray(root, float)
+            for j in leg.above[1:]:
+                pl = pl + rotate_fast(gl, np.broadcast_to(offsets[j], pl.shape))
+                gl = quat.mul(gl, sub[:, col[j]])
+            gs.append(gl)
+            ps.append(pl)
+        g, p = np.stack(gs, axis=1), np.stack(ps, axis=1)
+    shape = p.shape
+
+    def off(part: str) -> np.ndarray:
+        return np.broadcast_to(offsets[_ids(legs, part)], shape)
+
+    hip = p + rotate_fast(g, off("hip"))
+    gh = quat.mul(g, rot(_ids(legs, "hip")))
+    knee = hip + rotate_fast(gh, off("knee"))
+    gk = quat.mul(gh, rot(_ids(legs, "knee")))
+    ankle = knee + rotate_fast(gk, off("ankle"))
+    ga = quat.mul(gk, rot(_ids(legs, "ankle")))
+    toe = ankle + rotate_fast(ga, off("toe"))
     return LegPose(g, gh, gk, ga, hip, knee, ankle, toe)
+
+
+def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1] + u[..., 2] * v[..., 2]
+
+
+def _cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.stack(
+        (
+            u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1],
+            u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2],
+            u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0],
+        ),
+        axis=-1,
+    )
+
+
+def _norm(u: np.ndarray) -> np.ndarray:
+    return np.sqrt(_dot(u, u))
 
 
 def _angle(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Angle between vectors (..., 3), radians, stable near 0 and pi."""
-    return np.arctan2(np.linalg.norm(np.cross(u, v), axis=-1), np.sum(u * v, axis=-1))
+    return np.arctan2(_norm(_cross(u, v)), _dot(u, v))
 
 
-def knee_angles(leg: Leg, rotations: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """(F,) bend of the knee, radians (0: straight), from the knee's local rotations."""
-    q = np.asarray(rotations)[:, leg.knee]
-    shin = rotate_fast(q, np.broadcast_to(offsets[leg.ankle], q.shape[:-1] + (3,)))
-    return _angle(np.broadcast_to(offsets[leg.knee], shin.shape), shin)
+def knee_angles(legs: Sequence[Leg], rotations: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(F, legs) bend of each knee, radians (0: straight), from the knees' local rotations."""
+    q = np.asarray(rotations)[:, _ids(legs, "knee")]
+    shin = rotate_fast(q, np.broadcast_to(offsets[_ids(legs, "ankle")], q.shape[:-1] + (3,)))
+    return _angle(np.broadcast_to(offsets[_ids(legs, "knee")], shin.shape), shin)
 
 
-def reach(leg: Leg, offsets: np.ndarray, bend: np.ndarray) -> np.ndarray:
-    """Hip-to-ankle distance at knee bends `bend` (radians)."""
-    a = float(np.linalg.norm(offsets[leg.knee]))
-    b = float(np.linalg.norm(offsets[leg.ankle]))
+def reach(legs: Sequence[Leg], offsets: np.ndarray, bend) -> np.ndarray:
+    """Hip-to-ankle distance (..., legs) of each leg at knee bends `bend` (radians, (..., legs))."""
+    a = np.linalg.norm(offsets[_ids(legs, "knee")], axis=-1)
+    b = np.linalg.norm(offsets[_ids(legs, "ankle")], axis=-1)
     return np.sqrt(np.maximum(a * a + b * b + 2.0 * a * b * np.cos(bend), 0.0))
-
-
-#: knee bends (radians) below which the plane of thigh and shin gives way to the reference axis
-STRAIGHT = (np.radians(5.0), np.radians(20.0))
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
@@ -123,65 +195,65 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
     return x * x * (3.0 - 2.0 * x)
 
 
-def _axis_angle(axis: np.ndarray, ang: np.ndarray) -> np.ndarray:
-    h = 0.5 * ang
-    return np.concatenate((np.cos(h)[..., None], axis * np.sin(h)[..., None]), axis=-1)
-
-
 def two_bone_ik(
-    leg: Leg,
+    legs: Sequence[Leg],
     pose: LegPose,
     offsets: np.ndarray,
     target: np.ndarray,
-    bend_range: tuple[float, float],
+    bend_range: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """New local rotations (F, 4) of hip, knee and ankle that put the ankle on `target` (F, 3)
-    as nearly as a knee bend within `bend_range` (radians) allows, and the ankle reached (F, 3).
+    """New local rotations (F, legs, 4) of hips, knees and ankles that put each ankle on its
+    `target` (F, legs, 3) as nearly as a knee bend within `bend_range` (legs, 2: least, most;
+    radians) allows, and the ankles reached (F, legs, 3).
 
-    The pose's hip position is used as is (lower the root first: `pose` then describes the
-    lowered leg). Frames whose leg is straight (no plane of thigh and shin) bend about the
-    hip-local axis the other frames bend about."""
+    The pose's hip positions are used as they are (to lower the root, pass the lowered pose).
+    Near a straight knee, where thigh and shin span no plane, the knee bends about the
+    hip-local axis that the clearly bent frames bend about."""
+    bend_range = np.asarray(bend_range, float).reshape(len(legs), 2)
     H, K, A = pose.hip, pose.knee, pose.ankle
     u, v = K - H, A - K
-    a, b = np.linalg.norm(u, axis=-1), np.linalg.norm(v, axis=-1)
+    a, b = _norm(u), _norm(v)
     theta = _angle(u, v)
-    n = np.cross(u, v)
-    n /= np.maximum(np.linalg.norm(n, axis=-1), 1e-300)[:, None]
-    # the plane of thigh and shin is ill-defined near a straight knee: there the knee bends
-    # about the hip-local axis that the clearly bent frames bend about
-    beta = _smoothstep((theta - STRAIGHT[0]) / (STRAIGHT[1] - STRAIGHT[0]))[:, None]
-    local = rotate_fast(quat.conj(pose.hip_rot), n)
-    bent = theta > STRAIGHT[1]
-    ref = local[bent].sum(axis=0) if bent.any() else np.array([1.0, 0.0, 0.0])
-    ref = ref / max(float(np.linalg.norm(ref)), 1e-300)
-    n = beta * n + (1.0 - beta) * rotate_fast(pose.hip_rot, np.broadcast_to(ref, n.shape))
-    uh = u / a[:, None]
-    n -= np.sum(n * uh, axis=-1, keepdims=True) * uh
-    n /= np.maximum(np.linalg.norm(n, axis=-1), 1e-300)[:, None]
-    lo = float(reach(leg, offsets, np.array(bend_range[1])))  # the most bent knee reaches least
-    hi = float(reach(leg, offsets, np.array(bend_range[0])))
+    n = _cross(u, v)
+    n /= np.maximum(_norm(n), 1e-300)[..., None]
+    beta = _smoothstep((theta - STRAIGHT[0]) / (STRAIGHT[1] - STRAIGHT[0]))
+    straight = beta < 1.0
+    if straight.any():  # the bend axis in the hip's frame, averaged over clearly bent frames
+        every = slice(None, None, max(1, len(theta) // 256))
+        bent = (theta[every] > STRAIGHT[1])[..., None]
+        ref = np.where(bent, rotate_fast(quat.conj(pose.hip_rot[every]), n[every]), 0.0).sum(axis=0)  # (legs, 3)
+        ref[np.all(ref == 0.0, axis=-1)] = (1.0, 0.0, 0.0)
+        ref /= _norm(ref)[:, None]
+        leg_of = np.nonzero(straight)[1]
+        b_ = beta[straight][:, None]
+        n[straight] = b_ * n[straight] + (1.0 - b_) * rotate_fast(pose.hip_rot[straight], ref[leg_of])
+    uh = u / a[..., None]
+    n -= _dot(n, uh)[..., None] * uh
+    n /= np.maximum(_norm(n), 1e-300)[..., None]
+    lo = reach(legs, offsets, bend_range[:, 1])  # the most bent knee reaches least
+    hi = reach(legs, offsets, bend_range[:, 0])
     w = np.asarray(target, float) - H
-    d = np.clip(np.linalg.norm(w, axis=-1), lo, hi)
+    d = np.clip(_norm(w), lo, hi)
     # turn the shin about n by phi so that u . v' = (d^2 - a^2 - b^2) / 2; with n normal to u,
     # u . v'(phi) = A cos(phi) + B sin(phi)
     want = 0.5 * (d * d - a * a - b * b)
-    A_ = np.sum(u * v, axis=-1)
-    B_ = np.sum(u * np.cross(n, v), axis=-1)
+    A_ = _dot(u, v)
+    B_ = _dot(u, _cross(n, v))
     R = np.maximum(np.hypot(A_, B_), 1e-300)
     phi0 = np.arctan2(B_, A_)
     acos = np.arccos(np.clip(want / R, -1.0, 1.0))
-    p1 = np.angle(np.exp(1j * (phi0 - acos)))
-    p2 = np.angle(np.exp(1j * (phi0 + acos)))
+    p1 = (phi0 - acos + np.pi) % (2.0 * np.pi) - np.pi
+    p2 = (phi0 + acos + np.pi) % (2.0 * np.pi) - np.pi
     phi = np.where(np.abs(p1) <= np.abs(p2), p1, p2)
-    q1 = _axis_angle(n, phi)  # world: turns the shin about the knee
+    h = 0.5 * phi
+    q1 = np.concatenate((np.cos(h)[..., None], n * np.sin(h)[..., None]), axis=-1)  # turns the shin
     v1 = rotate_fast(q1, v)
     q2 = quat.between(u + v1, w)  # world: the shortest arc onto the target's direction
-    gp_inv = quat.conj(pose.parent_rot)
-    gh_inv = quat.conj(pose.hip_rot)
     hip_world = quat.mul(q2, pose.hip_rot)
-    knee_world = quat.mul(q2, quat.mul(q1, pose.knee_rot))
-    hip_local = quat.mul(gp_inv, hip_world)
-    knee_local = quat.mul(gh_inv, quat.mul(q1, pose.knee_rot))
+    knee_rel = quat.mul(q1, pose.knee_rot)
+    knee_world = quat.mul(q2, knee_rel)
+    hip_local = quat.mul(quat.conj(pose.parent_rot), hip_world)
+    knee_local = quat.mul(quat.conj(pose.hip_rot), knee_rel)
     ankle_local = quat.mul(quat.conj(knee_world), pose.ankle_rot)
     reached = H + rotate_fast(q2, u + v1)
     return hip_local, knee_local, ankle_local, reached

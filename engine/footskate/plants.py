@@ -31,18 +31,21 @@ def runs(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.flatnonzero(d == 1), np.flatnonzero(d == -1)
 
 
+def mask(starts: np.ndarray, stops: np.ndarray, F: int) -> np.ndarray:
+    """(F,) bool, True over the runs [starts, stops)."""
+    m = np.bincount(starts, minlength=F + 1)[: F + 1] - np.bincount(stops, minlength=F + 1)[: F + 1]
+    return np.cumsum(m[:F]) > 0
+
+
 def tidy(c: np.ndarray, close: int, min_frames: int) -> np.ndarray:
     """Contacts with gaps of at most `close` frames filled and runs shorter than `min_frames` dropped."""
-    c = np.asarray(c, bool).copy()
     starts, stops = runs(c)
-    for s, e in zip(stops[:-1], starts[1:], strict=True):
-        if e - s <= close:
-            c[s:e] = True
-    starts, stops = runs(c)
-    for s, e in zip(starts, stops, strict=True):
-        if e - s < min_frames:
-            c[s:e] = False
-    return c
+    if len(starts) == 0:
+        return np.zeros(len(c), bool)
+    cut = starts[1:] - stops[:-1] > close
+    starts, stops = starts[np.r_[True, cut]], stops[np.r_[cut, True]]
+    long = stops - starts >= min_frames
+    return mask(starts[long], stops[long], len(c))
 
 
 def grounded(y: np.ndarray, percentile: float = 5.0) -> np.ndarray:
@@ -53,21 +56,20 @@ def grounded(y: np.ndarray, percentile: float = 5.0) -> np.ndarray:
 def refine(
     prior: np.ndarray,
     point: np.ndarray,
-    height: float,
+    low: np.ndarray,
     speed: float,
     frame_time: float,
     extend: int = 0,
     close: int = 2,
     min_frames: int = 3,
 ) -> np.ndarray:
-    """(F,) contacts of one point (heel or toe; point (F, 3) world): the prior where the
-    output's point is within `height` of its ground level, and up to `extend` frames either
-    side of it where the point is also slower than `speed` in the output; tidied."""
+    """(F,) contacts of a point (heel or toe; point (F, 3) world, `low` (F,) bool where the
+    output's point is near its ground level): the prior where the point is low, and up to
+    `extend` frames either side of it where the point is also slower than `speed`; tidied."""
     c = np.asarray(prior, bool)
-    low = grounded(point[:, 1]) < height
     if extend > 0:
         v = np.zeros(len(point))
-        v[1:] = np.linalg.norm(np.diff(point, axis=0), axis=-1) / frame_time
+        v[1:] = np.sqrt((np.diff(point, axis=0) ** 2).sum(axis=1)) / frame_time
         slow = np.maximum(v, np.concatenate((v[1:], [0.0]))) < speed
         near = maximum_filter1d(c.astype(np.int8), size=2 * extend + 1, mode="constant").astype(bool)
         c = c | (near & slow)
