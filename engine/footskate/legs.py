@@ -1,11 +1,10 @@
 """The legs of a skeleton, their forward kinematics, knee angles and the analytic two-bone IK.
 
-Every function takes the legs together (a tuple of `Leg`) and works on (F, legs, ...) arrays, so
-a pass costs the same few numpy calls for both legs. A leg is four joints found by name (engine.graph.features.canonical_joint_name): the hip (the
+A leg is four joints found by name (engine.graph.features.canonical_joint_name): the hip (the
 upper leg, `LeftUpLeg`), the knee (`LeftLeg`), the ankle (`LeftFoot`) and the toe
-(`LeftToeBase`), each the parent of the next. Only those four and the joints from the root down
-to the hip are ever evaluated, so a pass over a leg costs a few numpy calls on (F,) arrays,
-never a whole-skeleton FK.
+(`LeftToeBase`), each the parent of the next. Every function takes the legs together (a tuple
+of `Leg`) and works on (F, legs, ...) arrays. Only the legs' joints and the joints from the root
+down to the hips are evaluated, never a whole-skeleton FK.
 
 The knee angle is the bend between the thigh (hip -> knee) and the shin (knee -> ankle): 0 for
 a straight leg. It depends on the knee's local rotation alone, so a database's range of knee
@@ -16,7 +15,8 @@ about the normal of the plane of thigh and shin until hip-to-ankle has the targe
 (clamped to a range of reach, so the knee never bends beyond a given range), then the hip turns
 by the shortest arc that takes hip-to-ankle onto hip-to-target, which carries the knee's swivel
 plane about that axis with it (no twist about the leg). The ankle's world orientation, and so
-the foot's and the toe's, is kept.
+the foot's and the toe's, is kept. Near a straight knee, where thigh and shin span no plane,
+the knee bends about the hip-local axis that the clearly bent frames bend about.
 """
 
 from __future__ import annotations
