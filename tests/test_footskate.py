@@ -113,6 +113,28 @@ def test_the_database_contacts_are_the_prior(db, walks):
     assert not np.allclose(longer.rotations, out.rotations)
 
 
+def test_walks_from_other_sources_are_cleaned_as_well(db):
+    """Data made differently from the sample's walk and run database: Xia et al.'s neutral and
+    angry walks (their own skeleton and floor) with two CMU walks, one on uneven terrain."""
+    files = [
+        corpus_file("xia_style_dme/neutral_01_000.bvh"),
+        corpus_file("xia_style_dme/angry_13_000.bvh"),
+        SAMPLE_ARCHIVE / "walk" / "walk_02_01.bvh",
+        SAMPLE_ARCHIVE / "misc" / "walk_uneven_terrain_03_01.bvh",
+    ]
+    mixed = database.create_database([(f.name, engine.load_bvh(f)) for f in files])
+    toes = _toes(mixed.names)
+    src = np.concatenate(
+        [planted_toe_speeds(m.positions(), toes, mixed.frame_time) for m in _source_clips(mixed)]
+    ).mean()
+    out = []
+    for seed in range(3):
+        path = synthesis.random_walk(mixed, FRAMES, seed)
+        cleaned = clean_path(mixed, path, synthesis.render_path(mixed, path))[0]
+        out.append(planted_toe_speeds(cleaned.positions(), toes, mixed.frame_time))
+    assert np.concatenate(out).mean() <= 0.5 * src
+
+
 def test_a_steered_walk_is_cleaned_too(db):
     run, _ = scripted_run(db, steer="0:0,3:90", frames=300, seed=2)
     out, report = clean_run(run, db)
