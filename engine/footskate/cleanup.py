@@ -35,11 +35,15 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class FootskateSettings:
-    """blend_time: seconds over which a pin fades in and out around a contact; contact_height:
-    how near its ground the output's foot must be to stay planted, a fraction of the leg length;
-    roll_band: the ankle-toe height difference over which the planted point rolls from heel to
-    toe, a fraction of the leg length; max_lowering: the most the root is lowered, a fraction of
-    the leg length."""
+    """Thresholds (lengths as fractions of the leg length, hip to ankle; times in seconds).
+
+    blend_time: a pin fades in and out over this around each contact; heel_height, toe_height:
+    how near its ground level (a low percentile of its height over the motion) the ankle or toe
+    must be to stay planted; one_floor, floor_percentile, floor_tolerance: contacts whose pinned
+    heights lie within the tolerance of that percentile of all pins' heights stand on it (one
+    floor; a step farther off keeps its own); extend_time, extend_speed: frames this close to a
+    contact join it while the point is low and slower than this (leg lengths per second);
+    max_lowering: the most the root goes down."""
 
     blend_time: float = 0.15
     heel_height: float = 0.03

@@ -1,22 +1,22 @@
-"""Footplants: which frames each foot is planted in, the point it is planted on, and where it
-is pinned.
+"""Footplants: the frames each heel and toe is planted in, where it is pinned, and the
+displacement that takes it there, on one track of points at a time (heel = the ankle joint,
+toe = the toe-base joint; engine.footskate.cleanup runs every heel and toe end to end).
 
-Contacts. The database's contacts (engine.graph.contacts, found on each source clip) are the
-prior: what the source frames shown were doing. They are refined on the output motion: a foot
-stays planted only while its lowest point (ankle or toe) is near the output's own ground level,
-gaps of a frame or two inside a contact are closed, and contacts shorter than `min_frames` are
-dropped. Speed is not asked of the output: a foot sliding at a cut is the case to fix.
+Contacts (`refine`). The database's contacts (engine.graph.contacts, found on each source clip)
+are the prior: what the source frames shown were doing. On the output motion a point stays
+planted only while it is near its ground level; frames just around a contact where the point is
+also low and slow are added (the toe rolling off); gaps of a frame or two are closed and
+contacts shorter than `min_frames` dropped (`tidy`). Speed is not asked of the prior's frames:
+a foot sliding at a cut is the case to fix.
 
-The planted point. A foot rolls over a contact: it lands on the heel, stands flat, and leaves
-from the toe. The point pinned is a mix of the ankle and the toe, each measured from its own
-ground level: all ankle while the toe is higher (heel strike), all toe while the ankle is higher
-(heel off), half of each while the foot is flat. Over a real contact that point stays put.
+Pins (`pins`, `one_floor`). Each contact pins its point to one position: across the ground, the
+point's mean over the contact or its first position, whichever is nearer where the point is at
+the first cut (transition) inside the contact (the mean when no cut falls inside it); its
+height, the lowest the point gets over the contact. Contacts within a tolerance of a low
+percentile of the pins' heights stand on that one floor.
 
-Pins. Each contact pins its point to one position: the point's mean over the contact or its
-first position, whichever is nearer where the point is at the first cut (transition) inside the
-contact (the mean when no cut falls inside it). Frames of the contact move the whole foot by
-pin - point. Around contacts the displacement blends: across a short gap it goes smoothly from
-one contact's to the next's; otherwise it fades in and out over `blend` frames.
+Displacement (`displacement`). Frames of a contact move the point by pin - point; around
+contacts the displacement fades out and in over `blend` frames along the quintic smoothstep.
 """
 
 from __future__ import annotations
