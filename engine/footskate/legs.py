@@ -226,7 +226,10 @@ def two_bone_ik(
         ref /= _norm(ref)[:, None]
         leg_of = np.nonzero(straight)[1]
         b_ = beta[straight][:, None]
-        n[straight] = b_ * n[straight] + (1.0 - b_) * rotate_fast(pose.hip_rot[straight], ref[leg_of])
+        hinge = rotate_fast(pose.hip_rot[straight], ref[leg_of])
+        own = n[straight]
+        own = np.where((_dot(own, hinge) < 0.0)[:, None], -own, own)  # a knee bends one way
+        n[straight] = b_ * own + (1.0 - b_) * hinge
     uh = u / a[..., None]
     n -= _dot(n, uh)[..., None] * uh
     n /= np.maximum(_norm(n), 1e-300)[..., None]
@@ -244,7 +247,15 @@ def two_bone_ik(
     acos = np.arccos(np.clip(want / R, -1.0, 1.0))
     p1 = (phi0 - acos + np.pi) % (2.0 * np.pi) - np.pi
     p2 = (phi0 + acos + np.pi) % (2.0 * np.pi) - np.pi
-    phi = np.where(np.abs(p1) <= np.abs(p2), p1, p2)
+    # of the two, the nearer; but where the knee must bend more than it does, the one that bends
+    # it the hinge's way ((u x v') . n >= 0): a nearly straight knee's plane is noise
+    m = _cross(n, u)
+    vm, nvm = _dot(v, m), _dot(_cross(n, v), m)
+    ok1 = vm * np.cos(p1) + nvm * np.sin(p1) >= 0.0
+    ok2 = vm * np.cos(p2) + nvm * np.sin(p2) >= 0.0
+    nearer = np.where(np.abs(p1) <= np.abs(p2), p1, p2)
+    grows = want < A_ - 1e-6 * a * b  # u . v' below u . v: more bend
+    phi = np.where(grows & ok1 & ~ok2, p1, np.where(grows & ok2 & ~ok1, p2, nearer))
     h = 0.5 * phi
     q1 = np.concatenate((np.cos(h)[..., None], n * np.sin(h)[..., None]), axis=-1)  # turns the shin
     v1 = rotate_fast(q1, v)
