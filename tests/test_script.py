@@ -98,7 +98,8 @@ def facing_positions(motion) -> np.ndarray:
 def test_provenance_names_the_source_frame_of_every_output_frame_outside_blends(archive_db):
     root, path = archive_db
     out, csv = root / "p.bvh", root / "p.csv"
-    assert main(synth_args(path, out, csv, "walk 2, turns, jump 2", 3)) == 0
+    # the source's own poses: without the footskate cleanup, which moves the legs (docs/footskate.md)
+    assert main(synth_args(path, out, csv, "walk 2, turns, jump 2", 3) + ["--no-cleanup"]) == 0
     rows = provenance.read_csv(csv)
     got = facing_positions(engine.load_bvh(out))
     sources = {}

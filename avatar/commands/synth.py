@@ -1,6 +1,6 @@
 """avatar synth DB --frames N --seed S -o OUT.bvh|.glb|.gltf|.fbx [--onto RIG.bvh]
 [--steer T:H,... | --follow PATH.json] [--scene SCENE.json [--goal X,Z] [--radius R]]
-[--script "walk 4, run 3, jump"] [--provenance OUT.csv]"""
+[--script "walk 4, run 3, jump"] [--provenance OUT.csv] [--no-cleanup]"""
 
 from __future__ import annotations
 
@@ -94,6 +94,11 @@ def add_parser(sub) -> None:
         metavar="OUT.csv",
         default=None,
         help="write where every output frame comes from: frame, clip, clip_frame, labels, blend",
+    )
+    p.add_argument(
+        "--no-cleanup",
+        action="store_true",
+        help="leave the feet as synthesized: no footskate cleanup (which pins planted feet; docs/footskate.md)",
     )
     p.set_defaults(run=run)
 
@@ -199,13 +204,31 @@ def run(args) -> int:
             )
     path = synthesis.random_walk(db, args.frames, args.seed, args.start, args.min_dwell)
     motion = synthesis.render_path(db, path)
+    motion, feet = _clean(args, db, motion, path=path)
     with written(args.output, check_written(args.output, motion.num_frames)) as tmp:
         joints, say = save_motion(motion, tmp, args.onto, name=_stem(args.output))
     jumps = int((path[1:] != path[:-1] + 1).sum())
-    print(f"wrote {printable(args.output)}: {len(path)} frames, {joints} joints, {jumps} transitions{say}")
+    print(f"wrote {printable(args.output)}: {len(path)} frames, {joints} joints, {jumps} transitions{feet}{say}")
     publish(args.output, args.publish)
     _write_provenance(args, db, path)
     return 0
+
+
+def _clean(args, db, motion, path=None, run=None):
+    """Footskate cleanup (engine.footskate, docs/footskate.md) unless --no-cleanup, on the maximal
+    skeleton before --onto writes it on a rig: of a walk along database frames `path`, or of a
+    steered `run`. Returns the motion and what to add to the summary line."""
+    if args.no_cleanup:
+        return motion, ""
+    if run is not None:
+        from engine.control.runs import clean_run
+
+        motion, report = clean_run(run, db)
+    else:
+        from engine.footskate import clean_path
+
+        motion, report = clean_path(db, path, motion)
+    return motion, f", {report.phrase()}"
 
 
 def _load_follow(args):
@@ -262,11 +285,12 @@ def _run_scene(args, db) -> int:
     except SceneError as exc:
         raise SceneError(f"{where}: {exc}") from None
     run = walk.run
-    with written(args.output, check_written(args.output, run.motion.num_frames)) as tmp:
-        _, say = save_motion(run.motion, tmp, args.onto, name=_stem(args.output))
+    motion, feet = _clean(args, db, run.motion, run=run)
+    with written(args.output, check_written(args.output, motion.num_frames)) as tmp:
+        _, say = save_motion(motion, tmp, args.onto, name=_stem(args.output))
     for line in lines:
         print(printable(line))
-    print(f"wrote {printable(args.output)}: {run.motion.num_frames} frames, {run.jumps} transitions{say}")
+    print(f"wrote {printable(args.output)}: {motion.num_frames} frames, {run.jumps} transitions{feet}{say}")
     publish(args.output, args.publish)
     return 0
 
@@ -295,13 +319,14 @@ def _run_script(args, db) -> int:
     from engine.text import printable
 
     r = script.play_script(db, args.script, seed=args.seed)
-    with written(args.output, check_written(args.output, r.motion.num_frames)) as tmp:
-        _, say = save_motion(r.motion, tmp, args.onto, name=_stem(args.output))
+    motion, feet = _clean(args, db, r.motion, path=r.path)
+    with written(args.output, check_written(args.output, motion.num_frames)) as tmp:
+        _, say = save_motion(motion, tmp, args.onto, name=_stem(args.output))
     jumps = int((r.path[1:] != r.path[:-1] + 1).sum())
     fps = db.settings.fps
     print(
         f"wrote {printable(args.output)}: {len(r.path)} frames ({len(r.path) / fps:.1f} s) of the script "
-        f"{printable(args.script)}, {jumps} transitions{say}"
+        f"{printable(args.script)}, {jumps} transitions{feet}{say}"
     )
     _write_provenance(args, db, r.path)
     publish(args.output, args.publish)
@@ -319,11 +344,12 @@ def _run_steering(args, db) -> int:
     run, lines = scripted_run(
         db, steer=args.steer, follow=follow, frames=args.frames, seed=args.seed, speed=args.speed, script=args.script
     )
-    with written(args.output, check_written(args.output, run.motion.num_frames)) as tmp:
-        _, say = save_motion(run.motion, tmp, args.onto, name=_stem(args.output))
+    motion, feet = _clean(args, db, run.motion, run=run)
+    with written(args.output, check_written(args.output, motion.num_frames)) as tmp:
+        _, say = save_motion(motion, tmp, args.onto, name=_stem(args.output))
     for line in lines:
         print(printable(line))
-    print(f"wrote {printable(args.output)}: {run.motion.num_frames} frames, {run.jumps} transitions{say}")
+    print(f"wrote {printable(args.output)}: {motion.num_frames} frames, {run.jumps} transitions{feet}{say}")
     publish(args.output, args.publish)
     if args.provenance:
         from engine.control.matching import matching_database_for

@@ -313,11 +313,16 @@ class SynthesisScreen(Screen):
             if Path(path).parent == synth_folder:
                 synth_folder.mkdir(parents=True, exist_ok=True)
             where = f" on the rig {rig}" if rig else ""
+            try:  # feet cleaned on the maximal skeleton; _write puts it onto the rig
+                motion = graph.clean_feet(self.database, item)
+            except Exception as exc:
+                self.show_state(f"cannot save: {exc}")
+                return
             if kind_of(path) != "fbx":
-                self._write(item.motion, path, rig, where)
+                self._write(motion, path, rig, where)
                 return
             self.show_state(f"writing {path} through Blender...")  # seconds: off the event loop
-            self.run_worker(lambda: self._write(item.motion, path, rig, where, thread=True), thread=True, group="save")
+            self.run_worker(lambda: self._write(motion, path, rig, where, thread=True), thread=True, group="save")
 
         def done(path: str | None) -> None:
             if path:
