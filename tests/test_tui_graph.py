@@ -51,7 +51,12 @@ def test_databases_screen_loads_the_default_builds_with_progress_and_cancels(arc
             assert await until(pilot, seconds=15.0, predicate=lambda: app.session.database is not None)
             assert await until(pilot, lambda: "strongly connected" in screen_text(app))
             text = screen_text(app)
-            assert "default.avdb" in text and "transitions after scc" in text and "strongly connected" in text
+            assert (
+                "default.avdb" in text
+                and "transitions after" in text
+                and "  scc" in text
+                and "strongly connected" in text
+            )
             assert app.session.database.num_clips == 3
             # rebuild from the settings form with a different blend window: progress, then a new database
             old = app.session.database
@@ -106,7 +111,7 @@ def test_synthesis_random_walk_is_seeded_and_choice_mode_takes_a_transition(arch
             await pilot.press("m")
             assert screen.choice_mode and screen.choices
             text = screen_text(app)
-            assert "choice mode" in text and "1 p " in text and " frames" in text
+            assert "choice mode" in text and "% chance among the choices shown" in text and "from frame" in text
             assert all(c.root_path.shape[1] == 2 and len(c.root_path) > 2 for c in screen.choices)
             before = len(screen.live.frames)
             chosen = screen.choices[0]

@@ -4,7 +4,7 @@ Screens and the session use these functions only, so the engine's API is met her
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -110,20 +110,25 @@ def save(db, path) -> None:
 
 
 def stats(db) -> list[tuple[str, str]]:
+    """The Databases screen's table: short labels and values, so both columns fit an 80-column
+    terminal (the settings, fps included, are beside it; the warnings below it: `warnings`)."""
     g = db.graph
     F = db.num_frames
     rows = [
         ("clips", str(db.num_clips)),
-        ("frames", f"{F} ({F / db.settings.fps:.1f} s at {db.settings.fps:g} fps)"),
+        ("frames", f"{F} ({F / db.settings.fps:.1f} s)"),
         ("sigma", f"{db.sigma:.4g}"),
+        ("transitions after", ""),
     ]
     for stage, n in db.stage_counts().items():
-        rows.append((f"transitions after {stage.replace('_', ' ')}", str(n)))
+        rows.append((f"  {stage.replace('_', ' ')}", str(n)))
     alive = int(np.count_nonzero(g.alive))
-    rows.append(("strongly connected component", f"{alive} frames ({alive / max(F, 1):.0%})"))
-    for w in db.warnings:
-        rows.append(("warning", str(w)))
+    rows.append(("strongly connected", f"{alive} frames ({alive / max(F, 1):.0%})"))
     return rows
+
+
+def warnings(db) -> list[str]:
+    return [str(w) for w in db.warnings]
 
 
 def clip_names(db) -> list[str]:
@@ -198,6 +203,21 @@ class Choice:
     root_path: np.ndarray  # (N, 2) top-down (right, forward) from the avatar at the walk's end
     frames_ahead: int
     token: Any  # the engine's Choice
+    at: int = 0  # the walk's length when it was listed: `frames_ahead` counts from there
+
+
+def shares(probabilities) -> list[int]:
+    """Whole percentages of each among `probabilities`, summing to exactly 100 (the largest
+    remainders round up), so the choices shown read as the chances among themselves."""
+    p = np.asarray(probabilities, float)
+    if len(p) == 0:
+        return []
+    total = float(p.sum())
+    exact = 100.0 * (p / total if total > 0 else np.full(len(p), 1.0 / len(p)))
+    out = np.floor(exact).astype(int)
+    for i in np.argsort(-(exact - out), kind="stable")[: 100 - int(out.sum())]:
+        out[i] += 1
+    return [int(v) for v in out]
 
 
 class LiveWalk:
@@ -258,21 +278,55 @@ class LiveWalk:
         return self._local(np.asarray(self.roots[-n:])[:, [0, 2]])
 
     def choices(self, k: int) -> list[Choice]:
+        """The k best transitions ahead of the walk's end (engine.synthesis.walk.choices)."""
         out = []
         for c in self.walker.choices(k):
             clip, f = _where(self.db, int(c.target))
             path = np.concatenate([np.asarray(self.roots[-1])[None, [0, 2]], np.asarray(c.root_path)[:, [0, 2]]])
             out.append(
                 Choice(
-                    float(c.probability), float(c.reach_probability), clip, f, self._local(path), int(c.frames_ahead), c
+                    float(c.probability),
+                    float(c.reach_probability),
+                    clip,
+                    f,
+                    self._local(path),
+                    int(c.frames_ahead),
+                    c,
+                    len(self.frames),
                 )
             )
         return out
 
+    def still_open(self, choice: Choice) -> Choice | None:
+        """`choice` as it stands now that the walk has grown since it was listed: the same
+        transition, fewer frames ahead, while the walk went the way it would have (the clip on
+        to the choice's source); None once the walk passed the source or went elsewhere."""
+        done = len(self.frames) - choice.at
+        if done == 0:
+            return choice
+        c = choice.token
+        if done > c.frames_ahead or list(self.frames[choice.at :]) != [int(v) for v in c.path[:done]]:
+            return None
+        token = replace(
+            c,
+            frames_ahead=c.frames_ahead - done,
+            path=c.path[done:],
+            root_path=c.root_path[done:],
+            facing=c.facing[done:],
+        )
+        return replace(choice, frames_ahead=token.frames_ahead, token=token, at=len(self.frames))
+
     def take(self, choice: Choice) -> None:
+        """Walk on through `choice` (as still_open gives it now)."""
         self.walker.request(choice.token)
         self._extend(choice.frames_ahead + 1 + int(round(0.5 * self.db.settings.fps)))
 
-    def take_default(self) -> Choice | None:
+    def take_default(self, follow: Choice | None = None) -> Choice | None:
+        """Walk on for about a second: with `follow` (a choice on screen), along its clip up to
+        its source, so the choices shown (all on that clip ahead) stay open until the walk
+        reaches each; by chance after that, or without one."""
+        if follow is not None:
+            c = follow.token
+            self.walker.request(replace(c, path=c.path[: c.frames_ahead]))  # the clip only, no jump
         self._extend(int(round(self.db.settings.fps)))
         return None

@@ -27,7 +27,7 @@ class ArchiveScreen(Screen):
         Binding("v", "convert", "Convert"),
         Binding("b", "base", "New DB from clip", show=False),
         Binding("i", "add", "Add to DB", show=False),
-        Binding("h", "hierarchy", "Hierarchy"),
+        Binding("h", "hierarchy", "Skeleton"),
         Binding("slash", "filter", "Filter"),
     ]
 

@@ -25,6 +25,14 @@ if TYPE_CHECKING:
     from ..session import DatabaseSession
 
 
+def shown_path(path: Path) -> str:
+    """A path as the user would type it here: relative to the working folder when inside it."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 class DatabasesScreen(Screen):
     BINDINGS = [
         Binding("n", "new", "New"),
@@ -47,6 +55,7 @@ class DatabasesScreen(Screen):
                 yield Static(id="db-title", markup=False)
                 yield ProgressBar(total=1.0, id="db-progress", show_eta=False)
                 yield Static(id="db-job", markup=False)
+                yield Static(id="db-warnings", markup=False)
                 yield DataTable(id="db-stats", cursor_type="row", show_header=True)
             with Vertical(id="db-side"):
                 yield Static(id="db-settings", markup=False)
@@ -76,13 +85,18 @@ class DatabasesScreen(Screen):
             else:
                 title.append("  n: new from the selected archive clip, o: load a .avdb")
         else:
-            title.append(printable(str(s.path) if s.path else "(unsaved)"), style="bold")
+            title.append(printable(shown_path(s.path) if s.path else "(unsaved)"), style="bold")
         self.query_one("#db-title", Static).update(title)
         table = self.query_one("#db-stats", DataTable)
         table.clear()
         if s.database is not None:
             for k, v in graph.stats(s.database):
                 table.add_row(Text(k), Text(v, justify="right"))
+        warnings = graph.warnings(s.database) if s.database is not None else []
+        self.query_one("#db-warnings", Static).update(
+            Text("\n".join(f"warning: {printable(w)}" for w in warnings), style="yellow")
+        )
+        self.query_one("#db-warnings", Static).display = bool(warnings)
         st = Text("settings\n", style="bold")
         for k, v in s.settings.items():
             st.append(f"  {k} = {printable(v)}\n")

@@ -12,7 +12,9 @@ from textual.widgets import Button, Input, Label, Static
 class AskDialog(ModalScreen[str | None]):
     DEFAULT_CSS = """
     AskDialog { align: center middle; }
-    AskDialog > Vertical { width: 70; height: auto; border: thick $accent; background: $surface; padding: 1 2; }
+    AskDialog > Vertical { width: 70; max-width: 100%; height: auto; border: thick $accent; background: $surface;
+                           padding: 1 2; }
+    AskDialog #question { width: 100%; }
     AskDialog #error { color: $error; height: auto; }
     """
     BINDINGS = [Binding("escape", "dismiss_none", "Cancel")]
@@ -23,7 +25,7 @@ class AskDialog(ModalScreen[str | None]):
 
     def compose(self) -> ComposeResult:
         with Vertical():
-            yield Label(self.title_text, markup=False)
+            yield Label(self.title_text, markup=False, id="question")  # wrapped: the whole question shows
             yield Input(self.value, id="answer")
             yield Static(self.hint or "Enter to confirm, Esc to cancel", markup=False, classes="hint")
             yield Static("", id="error", markup=False)

@@ -18,7 +18,7 @@ from ..widgets.player_view import PlayerView
 
 
 class PlayerScreen(Screen):
-    BINDINGS = [Binding("h", "hierarchy", "Hierarchy")]
+    BINDINGS = [Binding("h", "hierarchy", "Skeleton")]
 
     def __init__(self, view_args: dict, **kwargs) -> None:
         super().__init__(**kwargs)

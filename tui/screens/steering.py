@@ -76,16 +76,24 @@ class SteeringScreen(PathLaying, Screen):
         Binding("up", "up", "Faster"),
         Binding("down", "down", "Slower"),
         Binding("space", "stop", "Stop"),
+        # path mode: the same arrows move the map cursor (check_action shows one set or the other)
+        Binding("up", "move_cursor(0, 1)", "Move cursor", key_display="↑↓←→"),
+        Binding("down", "move_cursor(0, -1)", "Move cursor", show=False),
+        Binding("left", "move_cursor(1, 0)", "Move cursor", show=False),  # +X is left, as the map shows it
+        Binding("right", "move_cursor(-1, 0)", "Move cursor", show=False),
         Binding("m", "path_mode", "Path mode"),  # (p stays the Player key)
-        Binding("enter", "drop_point", "Drop point", show=False),
-        Binding("backspace", "undo_point", "Undo point", show=False),
+        Binding("enter", "drop_point", "Drop point"),
+        Binding("backspace", "undo_point", "Undo point"),
         Binding("f", "follow", "Walk the path"),
         Binding("c", "clear_path", "Clear path", show=False),
         Binding("r", "reset", "Reset", show=False),
         Binding("plus,equals_sign", "zoom(0.8)", "Map zoom in", show=False),
         Binding("minus", "zoom(1.25)", "Map zoom out", show=False),
-        Binding("escape", "leave_path_mode", "Steer mode", show=False),
+        Binding("escape", "leave_path_mode", "Steer mode"),
+        Binding("m", "leave_path_mode", "Steer mode", show=False),
     ]
+    STEER_ACTIONS = frozenset({"left", "right", "up", "down", "path_mode"})  # shown in steer mode only
+    PATH_ACTIONS = frozenset({"move_cursor", "drop_point", "undo_point", "leave_path_mode"})  # in path mode only
 
     def __init__(self, view_args: dict, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -97,6 +105,7 @@ class SteeringScreen(PathLaying, Screen):
         self.source = None  # the session database the controller was made from
         self.note = ""
         self.path_mode = False
+        self._bindings_mode = False  # the mode the footer shows
         self.path_points: list[np.ndarray] = []
         self.cursor = np.zeros(2)
         self.following: Path | None = None  # engine.control.paths.Path being walked
@@ -119,6 +128,18 @@ class SteeringScreen(PathLaying, Screen):
                 yield SteeringMap(id="steer-map")
                 yield Static(id="steer-state", markup=False)
         yield KeysFooter()
+
+    def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
+        """The footer offers what the keys do in the mode the screen is in (False: not shown, and
+        the key goes to the other mode's binding)."""
+        if action in self.STEER_ACTIONS:
+            return not self.path_mode
+        if action in self.PATH_ACTIONS:
+            return self.path_mode
+        return True
+
+    def action_move_cursor(self, dx: float, dz: float) -> None:
+        self._move_cursor(dx * CURSOR_STEP, dz * CURSOR_STEP)
 
     def on_mount(self) -> None:
         self.sub_title = "Steering"
@@ -298,6 +319,9 @@ class SteeringScreen(PathLaying, Screen):
         else:
             t.append("←/→ turn · ↑/↓ faster/slower · space stop · m path mode", style="dim")
         self.query_one("#steer-state", Static).update(t)
+        if self.path_mode != self._bindings_mode:  # the footer follows the mode
+            self._bindings_mode = self.path_mode
+            self.refresh_bindings()
 
     # ---- steer mode ---------------------------------------------------------------------
     def _steer(self, heading: float | None = None, speed: float | None = None) -> None:

@@ -50,18 +50,26 @@ class ChoiceRow(Horizontal):
         yield RootMiniMap()
         yield Static("", markup=False)
 
-    def show(self, choice: graph.Choice | None, past=None) -> None:
+    def show(
+        self, choice: graph.Choice | None, past=None, share: int = 0, fps: float = 30.0, passed: bool = False
+    ) -> None:
+        """A choice as its key takes it: `share` its chance among those listed (%). A choice
+        the walk has `passed` stays in its place, marked, until the list is new."""
         self.display = choice is not None
         if choice is None:
             return
         self.query_one(RootMiniMap).set_path(choice.root_path, past)
-        # one fact a line, cut with … when narrow: a clip name is never wrapped mid-word
-        t = Text(no_wrap=True, overflow="ellipsis")
-        t.append(f"{self.index + 1}", style="bold reverse")
-        t.append(f" p {choice.probability:.0%}\n", style="bold")
-        t.append(f"in {choice.frames_ahead} frames\n")
-        t.append(printable(choice.clip), style="cyan")
-        t.append(f"\nframe {choice.frame}")
+        # one fact a line, cut with … when narrow (CSS: no wrapping): a clip name is never wrapped mid-word
+        t = Text()
+        t.append(f"{self.index + 1}", style="dim reverse" if passed else "bold reverse")
+        if passed:
+            t.append(" passed\n", style="dim")
+            t.append(printable(choice.clip), style="dim strike")
+        else:
+            t.append(f" {share}%", style="bold")
+            t.append(f"  in {choice.frames_ahead / fps:.1f} s\n")
+            t.append(printable(choice.clip), style="cyan")
+            t.append(f"\nfrom frame {choice.frame}")
         self.query_one(Static).update(t)
 
 
@@ -80,7 +88,9 @@ class SynthesisScreen(Screen):
         self.seed = 1
         self.choice_mode = False
         self.live: graph.LiveWalk | None = None
-        self.choices: list[graph.Choice] = []
+        self.choices: list[graph.Choice] = []  # the choices on screen, as each stands now (key i + 1 takes choices[i])
+        self.open: list[bool] = []  # which of them the walk has not passed yet
+        self.shares: list[int] = []  # their chances among themselves, % (summing to 100)
         self.item = None
         self.transitions: list[str] = []
 
@@ -115,6 +125,8 @@ class SynthesisScreen(Screen):
         t = Text()
         t.append(f"seed {self.seed}", style="bold")
         t.append(f"   {'choice mode' if self.choice_mode else 'random walk'}\n")
+        if self.choice_mode:
+            t.append("% chance among the choices shown\n", style="dim")
         if self.database is None:
             problem = graph.available()
             t.append(printable(problem) if problem else "no database yet (building the default…)", style="yellow")
@@ -128,8 +140,14 @@ class SynthesisScreen(Screen):
         past = None
         if self.live is not None:
             past = self.live.root_path_so_far()
+        fps = self.database.settings.fps if self.database is not None else 30.0
         for i in range(TOP_K):
-            self.query_one(f"#choice-{i}", ChoiceRow).show(self.choices[i] if i < len(self.choices) else None, past)
+            if i < len(self.choices):
+                self.query_one(f"#choice-{i}", ChoiceRow).show(
+                    self.choices[i], past, self.shares[i], fps, passed=not self.open[i]
+                )
+            else:
+                self.query_one(f"#choice-{i}", ChoiceRow).show(None)
 
     def _log(self) -> None:
         self.query_one("#synth-log", Static).update(
@@ -145,7 +163,7 @@ class SynthesisScreen(Screen):
             self.seed = random.randrange(1, 100000)
         self.choice_mode = False
         self.live = None
-        self.choices = []
+        self.choices, self.open, self.shares = [], [], []
         self.show_choices()
         self.show_state("walking…")
         self.run_worker(lambda: self._walk(self.database, self.seed), thread=True, exclusive=True, group="walk")
@@ -181,7 +199,7 @@ class SynthesisScreen(Screen):
         if self.choice_mode:
             self.choice_mode = False
             self.live = None
-            self.choices = []
+            self.choices, self.open, self.shares = [], [], []
             self.show_choices()
             self.show_state()
             return
@@ -203,17 +221,41 @@ class SynthesisScreen(Screen):
         self._refresh_choices()
 
     def _refresh_choices(self) -> None:
-        """The top choices, the most probable first (keys 1-9 take them in that order)."""
+        """A new list: the top choices, the most probable first (keys 1-9 take them in that
+        order), each with its chance among them. It stays on screen until one is taken or the
+        walk has passed them all (`_age_choices`): what a key takes is what is shown."""
         choices = self.live.choices(TOP_K) if self.live is not None else []
         self.choices = sorted(choices, key=lambda c: (-c.probability, c.frames_ahead))
+        self.open = [True] * len(self.choices)
+        self.shares = graph.shares([c.probability for c in self.choices])
         self.show_choices()
+
+    def _age_choices(self) -> None:
+        """The walk grew: each choice shown counts down, or is marked passed in its place;
+        once all have passed, a new list."""
+        assert self.live is not None  # in choice mode
+        for i, c in enumerate(self.choices):
+            now = self.live.still_open(c) if self.open[i] else None
+            if now is None:
+                self.open[i] = False
+            else:
+                self.choices[i] = now
+        if any(self.open):
+            self.show_choices()
+        else:
+            self._refresh_choices()
 
     def action_pick(self, index: int) -> None:
         if not self.choice_mode or self.live is None or index >= len(self.choices):
             return
-        c = self.choices[index]
+        c = self.live.still_open(self.choices[index]) if self.open[index] else None
+        if c is None:
+            self.open[index] = False
+            self.show_choices()
+            self.app.notify(f"The walk has passed choice {index + 1}; take another.", timeout=2)
+            return
         self.live.take(c)
-        self.transitions.append(f"took {index + 1}: {printable(c.clip)}:{c.frame} ({c.probability:.0%})")
+        self.transitions.append(f"took {index + 1}: {printable(c.clip)}:{c.frame} ({self.shares[index]}%)")
         self._log()
         self._play_live()
         self._refresh_choices()
@@ -231,12 +273,13 @@ class SynthesisScreen(Screen):
             return
         left = self.item.motion.num_frames - 1 - message.frame
         if left < LOOKAHEAD_SECONDS * self.item.motion.fps:
-            c = self.live.take_default()
+            ahead = [c for c, o in zip(self.choices, self.open, strict=True) if o]
+            c = self.live.take_default(max(ahead, key=lambda c: c.frames_ahead) if ahead else None)
             if c is not None:
                 self.transitions.append(f"auto: {printable(c.clip)}:{c.frame} ({c.probability:.0%})")
                 self._log()
             self._play_live()
-            self._refresh_choices()
+            self._age_choices()
 
     # ---- saving -----------------------------------------------------------------------
     def action_save(self) -> None:

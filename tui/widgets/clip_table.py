@@ -32,8 +32,10 @@ COLUMNS = (
     ("status", 9, False),
     ("frames", 7, True),
     ("fps", 4, True),
-    ("seconds", 7, True),
+    ("sec", 6, True),
 )
+CLIP_MIN = 12  # the clip column gives way down to this when the panel is narrow,
+DROPPED_FIRST = (4, 3)  # then fps, then frames, make room (seconds stay)
 GAP = 2
 _STATUS_RICH = {k: Style.parse(v) for k, v in STATUS_STYLE.items()}
 
@@ -102,6 +104,7 @@ class ClipTable(ScrollView, can_focus=True):
         self.terms: list[str] = []
         self.cursor_row = 0
         self.widths = [len(name) for name, _, _ in COLUMNS]
+        self._wanted = list(self.widths)  # the widths the content asks for (fitted to the panel: widths)
         self._lines: dict[tuple, Strip] = {}  # drawn rows: (row, category shown, cursor, width) -> Strip
         self.rows_drawn = 0  # rows drawn since start (a table that redraws everything shows here)
         self._hay: dict = {}  # row -> its lowercased name, category and status, for the filter
@@ -118,10 +121,8 @@ class ClipTable(ScrollView, can_focus=True):
             widths[0] = max(widths[0], max(len(r.category) for r in self.rows))
             widths[1] = max(widths[1], max(len(r.name) for r in self.rows))
         widths[2:] = [limit for _, limit, _ in COLUMNS[2:]]
-        widths = [min(w, limit) for w, (_, limit, _) in zip(widths, COLUMNS, strict=True)]
-        if widths != self.widths:
-            self.widths = widths
-            self._lines.clear()
+        self._wanted = [min(w, limit) for w, (_, limit, _) in zip(widths, COLUMNS, strict=True)]
+        self._fit_widths()
         if len(self._lines) > 4 * max(1, len(self.rows)) + 1000:
             self._lines.clear()
         if len(self._hay) > 2 * len(self.rows) + 1000:
@@ -217,15 +218,40 @@ class ClipTable(ScrollView, can_focus=True):
                 self.action_select()
 
     def on_resize(self) -> None:
+        if self._fit_widths():
+            self.virtual_size = Size(self._line_width(), len(self.shown) + 1)
+            self.refresh()
         self._scroll_cursor_into_view()
+
+    def _fit_widths(self) -> bool:
+        """The columns as wide as their content wants, the clip column narrowed (its names end
+        in …) so the whole row fits the panel: every column shows. True when they changed."""
+        widths = list(self._wanted)
+        room = self.size.width - self.scrollbar_size_vertical
+        if room > 0:
+            for drop in (None, *DROPPED_FIRST):
+                if drop is not None:
+                    widths[drop] = 0
+                widths[1] = self._wanted[1]
+                shown = [w for w in widths if w]
+                excess = sum(shown) + GAP * (len(shown) - 1) + 1 - room
+                widths[1] = max(CLIP_MIN, self._wanted[1] - max(0, excess))
+                if excess <= self._wanted[1] - CLIP_MIN:
+                    break
+        if widths == self.widths:
+            return False
+        self.widths = widths
+        self._lines.clear()
+        return True
 
     # ---- drawing: only the rows on screen --------------------------------------------
     def _line_width(self) -> int:
-        return sum(self.widths) + GAP * (len(self.widths) - 1) + 1
+        shown = [w for w in self.widths if w]  # a width of 0: a column dropped to make room
+        return sum(shown) + GAP * (len(shown) - 1) + 1
 
     def _text(self, values) -> str:
         return " " + (" " * GAP).join(
-            _fit(v, w, right) for v, w, (_, _, right) in zip(values, self.widths, COLUMNS, strict=True)
+            _fit(v, w, right) for v, w, (_, _, right) in zip(values, self.widths, COLUMNS, strict=True) if w
         )
 
     def render_line(self, y: int) -> Strip:
@@ -255,7 +281,11 @@ class ClipTable(ScrollView, can_focus=True):
             values[0] = ""
         base = self.get_component_rich_style("clip-table--cursor") if cursor else self.rich_style
         segments = [Segment(" ", base)]
-        for i, (v, w, (name, _, right)) in enumerate(zip(values, self.widths, COLUMNS, strict=True)):
+        for v, w, (name, _, right) in zip(values, self.widths, COLUMNS, strict=True):
+            if not w:
+                continue
+            if len(segments) > 1:
+                segments.append(Segment(" " * GAP, base))
             style = base
             if not cursor:
                 if name == "category":
@@ -263,8 +293,6 @@ class ClipTable(ScrollView, can_focus=True):
                 elif name == "status":
                     style = base + _STATUS_RICH[v] if v in _STATUS_RICH else base
             segments.append(Segment(_fit(v, w, right), style))
-            if i < len(values) - 1:
-                segments.append(Segment(" " * GAP, base))
         return Strip(segments)
 
     def on_focus(self) -> None:

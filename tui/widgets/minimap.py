@@ -68,4 +68,4 @@ class RootMiniMap(Widget):
         w, h = self.size.width, self.size.height
         if self._strips is None or len(self._strips) != h:
             self._strips = strips_from_image(draw_root_path(self.path, max(1, w), 2 * max(1, h), self.past))
-        return self._strips[y] if y < len(self._strips) else Strip.blank(w)
+        return self._strips[y] if y < len(self._strips) else Strip.blank(w, self.rich_style)

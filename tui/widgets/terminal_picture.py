@@ -108,7 +108,7 @@ class TerminalPicture(Widget, can_focus=False):
             active, region = False, None
         whole = region is not None and region.width == width and region.height == height
         if region is None or self.image is None or not active or not whole or crop.height < 1:
-            return [Strip.blank(crop.width) for _ in range(crop.height)]
+            return [Strip.blank(crop.width, self.rich_style) for _ in range(crop.height)]
         payload = self._encode(width, height)
         keep = Strip([Segment("", _NULL, control=((ControlType.CURSOR_FORWARD, 0),))], cell_length=crop.width)
         picture = [

@@ -113,9 +113,11 @@ class Viewport(Widget):
 
     def render_line(self, y: int) -> Strip:
         if self.image is None:
-            return Strip.blank(self.size.width)
+            return Strip.blank(
+                self.size.width, self.rich_style
+            )  # the panel's colour, not the terminal's (white in xterm)
         if self._strips is None:
             self._strips = strips_from_image(self.image)
         if y < len(self._strips):
             return self._strips[y].crop_extend(0, self.size.width, None)
-        return Strip.blank(self.size.width)
+        return Strip.blank(self.size.width, self.rich_style)  # the panel's colour, not the terminal's (white in xterm)
