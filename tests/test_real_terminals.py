@@ -17,6 +17,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -263,3 +264,53 @@ def test_tmux_gets_halfblock_unless_it_has_sixel(asked, tmp_path):
         return  # a tmux built with sixel (3.4+): the user asked, and it can
     assert got["graphics"] == "halfblock", (version, got)
     assert "tmux" in got["graphics_reason"], got
+
+
+def test_after_archive_then_synthesis_in_xterm_sixel_no_archive_text_stays(tmp_path):
+    """`a` then `s` in xterm with sixel: the Synthesis side panel shows its own lines only (a
+    whole-screen update once wrote the side panel over the picture's cells and left the
+    Archive's detail text where the panel is). Keys go in through tests/pty_keys.py."""
+    need(XVFB, XWD, XTERM)
+    archive = tmp_path / "archive"
+    (archive / "walk").mkdir(parents=True)
+    for name in ("walk_02_01.bvh", "walk_02_02.bvh"):
+        shutil.copy(SAMPLE_ARCHIVE / "walk" / name, archive / "walk" / name)
+    keys, pidfile = tmp_path / "keys", tmp_path / "pid"
+    os.mkfifo(keys)
+    tui = [*AVATAR, "tui", str(archive), "--no-daemon", "--screen", "synthesis", "--graphics", "sixel"]
+    command = [sys.executable, str(ROOT / "tests" / "pty_keys.py"), str(keys), str(pidfile), "--", *tui]
+
+    def press(key: str) -> None:
+        fd = os.open(keys, os.O_WRONLY)
+        try:
+            os.write(fd, key.encode())
+        finally:
+            os.close(fd)
+
+    columns, rows, side = 110, 36, 33  # xterm's geometry; the Synthesis side panel: 30% of it
+    with Display(log=tmp_path / "terminal.log") as d:
+        d.xterm(command, geometry=f"{columns}x{rows}+0+0", log_stderr=False, AVATAR_CONFIG_DIR=str(tmp_path))
+        sky = sky_colour(render_png(tmp_path, "walk"))
+        watch_sky(d, sky, tmp_path, "before", appear=120)  # Synthesis plays
+        y0, y1, x0, x1 = drawn_box(d.screenshot())
+        cw, ch = (x1 - x0) / columns, (y1 - y0) / rows
+
+        def panel(shot):  # the Synthesis side panel below its state lines, inside its border
+            return shot[int(y0 + 4 * ch) : int(y0 + (rows - 4) * ch), int(x0 + (columns - side + 2) * cw) : x1 - 2]
+
+        press("a")
+        def with_text():
+            s = d.screenshot()
+            return s if np.ptp(panel(s)) > 0 else None
+
+        archive_shot = wait_for(with_text, 30, 0.3)
+        save_png(d.screenshot(), tmp_path / "archive.png")
+        assert archive_shot is not None, "no Archive text where the test looks"
+        press("s")
+        assert wait_for(lambda: find_picture(d.screenshot(), sky), 30, 0.3), "no picture back on Synthesis"
+        time.sleep(1.0)
+        shot = d.screenshot()
+        save_png(shot, tmp_path / "synthesis.png")
+    left = panel(shot).reshape(-1, 3)
+    colours = np.unique(left, axis=0)
+    assert len(colours) == 1, f"the Synthesis side panel holds other pixels than its background: {colours[:5].tolist()}"

@@ -12,6 +12,7 @@ from .camera import Camera
 
 HUMAN_HEIGHT_METRES = 1.7
 BASE_DISTANCE = 3.6  # metres at zoom 1
+LOW_RES_WIDTH = 200  # pixels: a picture narrower than this (half-block) gets the coarse floor grid
 
 
 class EngineRenderer:
@@ -23,6 +24,11 @@ class EngineRenderer:
         self._renderer = Renderer(size=(width, height))
         self.size = (width, height)
         self._skeletons: dict = {}
+        from engine.render.spec import Style
+
+        # few pixels: 1 m cells out to 3 m; the default's 0.5 m out to 6 m alias into a moire pattern far off
+        self._coarse = Style(grid_spacing=1.0, grid_extent=3.0)
+        self._style = Style()
 
     def resize(self, width: int, height: int) -> None:
         self.size = (width, height)
@@ -57,7 +63,10 @@ class EngineRenderer:
         if camera.pan_x or camera.pan_y:
             cam = camera_pan(cam, camera.pan_x, camera.pan_y)
         ground = float(points[:, 1].min()) if floor is None else float(floor) * scale
-        job = RenderJob(self._skeleton(np.asarray(parents)), points, cam, self.size, floor=ground, highlight=highlight)
+        style = self._coarse if self.size[0] < LOW_RES_WIDTH else self._style
+        job = RenderJob(
+            self._skeleton(np.asarray(parents)), points, cam, self.size, style, floor=ground, highlight=highlight
+        )
         return self._renderer.render(job)
 
     def close(self) -> None:

@@ -16,8 +16,9 @@ class FrameReady(Message):
         super().__init__()
         self.image = image  # (H, W, 3) uint8
         self.serial = serial
-        # half-block viewports: the image's Strips made on the render thread, and the cells
-        # that changed since the previous frame (tui.widgets.halfblock.Encoded)
+        # made on the render thread: for half-block viewports the image's Strips and the cells
+        # that changed since the previous frame (tui.widgets.halfblock.Encoded); for sixel and
+        # kitty ((columns, rows), the picture's escape codes)
         self.encoded = encoded
 
 

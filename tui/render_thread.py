@@ -107,13 +107,15 @@ class RenderThread:
                     highlight=req.highlight,
                 )
                 # half-block viewports get their Strips made here too, off the event loop: only
-                # the cells that changed since that viewport's previous frame
+                # the cells that changed since that viewport's previous frame (sixel and kitty: their codes)
                 encoded = None
                 if getattr(target, "graphics", None) == "halfblock":
                     encoder = self._encoders.get(target)
                     if encoder is None:
                         encoder = self._encoders[target] = HalfblockFrames()
                     encoded = encoder.encode(image)
+                elif getattr(target, "graphics", None) in ("sixel", "kitty"):
+                    encoded = target.picture_codes(image)  # sixel / kitty codes, here too: off the event loop
                 self.frames_drawn += 1
             except Exception as exc:  # keep the thread alive; after repeated failures, the sketch
                 self.error = f"{type(exc).__name__}: {exc}"

@@ -57,8 +57,37 @@ def cell_pixels() -> tuple[int, int]:
         return 8, 16
 
 
+class PictureEncoder:
+    """A picture's escape codes for `columns` x `rows` cells: the sixel (resized to fill the
+    cells, the session's palette) or the kitty frame (two image ids in turn). The render
+    thread calls it for each new frame, so encoding never runs on the event loop; the widget
+    calls it only for a frame it has no codes for (after a resize). Thread-safe."""
+
+    def __init__(self, graphics: str) -> None:
+        self.graphics = graphics
+        self._serial = 0
+        self._lock = threading.Lock()
+
+    def encode(self, image: np.ndarray, columns: int, rows: int) -> str:
+        img = np.asarray(image)[..., :3]
+        with self._lock:
+            if self.graphics == "kitty":
+                text = kitty_frame(img, self._serial, columns=columns, rows=rows)
+                self._serial += 1
+                return text
+        cw, ch = cell_pixels()
+        pw, ph = columns * cw, rows * ch
+        if img.shape[1] != pw or img.shape[0] != ph:  # fill the cells, as the other modes do
+            from PIL import Image
+
+            scale = min(pw / img.shape[1], ph / img.shape[0])
+            size = (max(1, int(img.shape[1] * scale)), max(1, int(img.shape[0] * scale)))
+            img = np.asarray(Image.fromarray(np.ascontiguousarray(img)).resize(size, Image.Resampling.BILINEAR))
+        return sixel_encode(img, session_palette(img)).decode("ascii")
+
+
 class TerminalPicture(Widget, can_focus=False):
-    """`show(image)` draws it in sixel or kitty graphics over the widget's cells."""
+    """`show(image, codes)` draws it in sixel or kitty graphics over the widget's cells."""
 
     DEFAULT_CSS = """
     TerminalPicture { width: 1fr; height: 1fr; }
@@ -69,33 +98,24 @@ class TerminalPicture(Widget, can_focus=False):
         if graphics not in ("sixel", "kitty"):
             raise ValueError(f"TerminalPicture draws sixel or kitty graphics, not {graphics!r}")
         self.graphics = graphics
+        self.encoder = PictureEncoder(graphics)
         self.image: np.ndarray | None = None
-        self._payload: tuple | None = None  # (key, text) of the last encoded frame
-        self._serial = 0
+        self._payload: tuple | None = None  # (key, text) of the frame to draw
+        self.encoded_here = 0  # frames this widget encoded itself, on the event loop (after a resize)
 
-    def show(self, image: np.ndarray) -> None:
+    def show(self, image: np.ndarray, codes: tuple[tuple[int, int], str] | None = None) -> None:
+        """A new frame; `codes`: ((columns, rows), its escape codes) made off the event loop."""
         self.image = image
-        self._payload = None
+        self._payload = None if codes is None else ((id(image), *codes[0]), codes[1])
         self.refresh()
 
     def _encode(self, width: int, height: int) -> str:
         key = (id(self.image), width, height)
         if self._payload is not None and self._payload[0] == key:
             return self._payload[1]
-        img = np.asarray(self.image)[..., :3]
-        if self.graphics == "kitty":
-            text = kitty_frame(img, self._serial, columns=width, rows=height)
-            self._serial += 1
-        else:
-            cw, ch = cell_pixels()
-            pw, ph = width * cw, height * ch
-            if img.shape[1] != pw or img.shape[0] != ph:  # fill the cells, as the other modes do
-                from PIL import Image
-
-                scale = min(pw / img.shape[1], ph / img.shape[0])
-                size = (max(1, int(img.shape[1] * scale)), max(1, int(img.shape[0] * scale)))
-                img = np.asarray(Image.fromarray(np.ascontiguousarray(img)).resize(size, Image.Resampling.BILINEAR))
-            text = sixel_encode(img, session_palette(img)).decode("ascii")
+        assert self.image is not None  # render_lines draws only with an image
+        self.encoded_here += 1
+        text = self.encoder.encode(self.image, width, height)
         self._payload = (key, text)
         return text
 
@@ -110,7 +130,13 @@ class TerminalPicture(Widget, can_focus=False):
         if region is None or self.image is None or not active or not whole or crop.height < 1:
             return [Strip.blank(crop.width, self.rich_style) for _ in range(crop.height)]
         payload = self._encode(width, height)
-        keep = Strip([Segment("", _NULL, control=((ControlType.CURSOR_FORWARD, 0),))], cell_length=crop.width)
+        # a line that keeps its cells moves the cursor over them: a whole-screen update (another
+        # screen switched in) writes a line's widgets one after the other from one cursor move, so
+        # a line that wrote nothing put what follows it (the side panel) over the picture instead
+        keep = Strip(
+            [Segment(f"\x1b[{crop.width}C", _NULL, control=((ControlType.CURSOR_FORWARD, crop.width),))],
+            cell_length=crop.width,
+        )
         picture = [
             Segment(Control.move_to(region.x, region.y).segment.text, _NULL),
             Segment(payload, _NULL, control=((ControlType.CURSOR_FORWARD, 0),)),

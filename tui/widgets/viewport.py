@@ -52,6 +52,7 @@ class Viewport(Widget):
         self.frames_shown = 0
         self._strips: list[Strip] | None = None
         self._picture: TerminalPicture | None = None  # the sixel or kitty picture widget
+        self.cells = (0, 0)  # the picture's size in cells when last asked (what the render thread encodes for)
 
     def compose(self) -> ComposeResult:
         if self.graphics in ("sixel", "kitty"):
@@ -63,6 +64,7 @@ class Viewport(Widget):
     def pixel_size(self) -> tuple[int, int]:
         """The image size to ask the renderer for."""
         w, h = max(2, self.size.width), max(1, self.size.height)
+        self.cells = (self.size.width, self.size.height)
         if self.graphics == "halfblock":
             return w, 2 * h
         try:
@@ -79,13 +81,20 @@ class Viewport(Widget):
         message.stop()
         self.show(message.image, message.encoded)
 
+    def picture_codes(self, image: np.ndarray) -> tuple[tuple[int, int], str] | None:
+        """On the render thread: a sixel or kitty picture's escape codes for the cells asked for."""
+        if self._picture is None or min(self.cells) < 1:
+            return None
+        return self.cells, self._picture.encoder.encode(image, *self.cells)
+
     def show(self, image: np.ndarray, encoded=None) -> None:
         """A new picture. Half-block: `encoded` (tui.widgets.halfblock.Encoded) holds its Strips
-        and the cells that changed since the previous picture; only those are repainted."""
+        and the cells that changed since the previous picture; only those are repainted. Sixel
+        and kitty: ((columns, rows), escape codes), made on the render thread."""
         self.image = image
         self.frames_shown += 1
         if self._picture is not None:
-            self._picture.show(image)
+            self._picture.show(image, encoded)
             return
         if encoded is None:
             self._strips = None
