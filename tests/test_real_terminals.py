@@ -299,6 +299,7 @@ def test_after_archive_then_synthesis_in_xterm_sixel_no_archive_text_stays(tmp_p
             return shot[int(y0 + 4 * ch) : int(y0 + (rows - 4) * ch), int(x0 + (columns - side + 2) * cw) : x1 - 2]
 
         press("a")
+
         def with_text():
             s = d.screenshot()
             return s if np.ptp(panel(s)) > 0 else None

@@ -4,6 +4,7 @@ daemon (`avatar daemon --once`). Playback runs on a ManualClock: deterministic."
 from __future__ import annotations
 
 import asyncio
+import math
 import shutil
 import subprocess
 import sys
@@ -12,6 +13,7 @@ import numpy as np
 import pytest
 from conftest import ROOT, SAMPLE_ARCHIVE
 from pilot_support import until
+from textual import events
 
 from tui.app import AvatarApp
 from tui.clock import ManualClock
@@ -118,6 +120,24 @@ def test_player_plays_deterministically_on_the_injected_clock(indexed_archive):
             )
             text = screen_text(app)
             assert "walk_02_01" in text and f"frame {view.frame + 1}/" in text
+            # the mouse over the picture: a drag orbits, the wheel zooms, a right- or shift-drag pans
+            cam = view.camera
+            await pilot.mouse_down(viewport, offset=(20, 8))
+            await pilot.hover(viewport, offset=(30, 6))  # 10 cells right, 2 rows up
+            await pilot.mouse_up(viewport, offset=(30, 6))
+            assert math.degrees(view.camera.yaw - cam.yaw) % 360 == pytest.approx(30)
+            assert math.degrees(view.camera.pitch - cam.pitch) == pytest.approx(10)
+            assert (view.camera.pan_x, view.camera.pan_y, view.camera.zoom) == (cam.pan_x, cam.pan_y, cam.zoom)
+            zoom = view.camera.zoom
+            await pilot._post_mouse_events([events.MouseScrollUp], viewport, offset=(20, 8))  # (Pilot has no wheel)
+            assert view.camera.zoom == pytest.approx(zoom * 1.15)
+            for kind in ({"button": 3}, {"shift": True}):
+                cam = view.camera
+                await pilot.mouse_down(viewport, offset=(20, 8), **kind)
+                await pilot.hover(viewport, offset=(24, 10))  # right and down: the picture follows
+                await pilot.mouse_up(viewport, offset=(24, 10))
+                assert view.camera.pan_x < cam.pan_x and view.camera.pan_y > cam.pan_y, kind
+                assert (view.camera.yaw, view.camera.pitch) == (cam.yaw, cam.pitch), kind
 
     asyncio.run(run())
 

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 from rich.text import Text
+from textual import events
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Vertical
@@ -24,6 +25,11 @@ from .timeline import Timeline
 from .viewport import Viewport
 
 TICK = 1 / 30  # the default tick (30 pictures a second)
+# the mouse over the picture: a drag orbits (degrees a cell across, a row up or down); shift- or
+# right-drag pans, the picture following the pointer; the wheel zooms (a factor a notch)
+DRAG_YAW, DRAG_PITCH = 3.0, 5.0
+CELL_ASPECT = 0.5  # a cell's width over its height
+WHEEL_ZOOM = 1.15
 STATUS_SECONDS = 0.1  # while playing, the status line and the timeline move at most this often
 
 
@@ -83,6 +89,7 @@ class PlayerView(Vertical, can_focus=True):
         self._ticking = False
         self._stale = False  # a picture is owed (asked for while hidden)
         self._status_time = float("-inf")
+        self._drag: tuple[int, int, str] | None = None  # (x, y, "orbit" or "pan") of a mouse drag
 
     def compose(self) -> ComposeResult:
         yield Viewport(self.graphics, id="viewport")
@@ -293,3 +300,46 @@ class PlayerView(Vertical, can_focus=True):
 
     def action_reset_camera(self) -> None:
         self._camera(Camera())
+
+    # ---- the mouse over the picture (terminals report it over SSH too) -------------------
+    def _over_picture(self, event: events.MouseEvent) -> bool:
+        return self.query_one(Viewport).region.contains(event.screen_x, event.screen_y)
+
+    def on_mouse_down(self, event: events.MouseDown) -> None:
+        if not self._over_picture(event):
+            return
+        event.stop()
+        mode = "pan" if event.shift or event.button in (2, 3) else "orbit"
+        self._drag = (event.screen_x, event.screen_y, mode)
+        self.capture_mouse()
+
+    def on_mouse_move(self, event: events.MouseMove) -> None:
+        if self._drag is None:
+            return
+        event.stop()
+        x, y, mode = self._drag
+        dx, dy = event.screen_x - x, event.screen_y - y
+        if not (dx or dy):
+            return
+        self._drag = (event.screen_x, event.screen_y, mode)
+        if mode == "pan":  # the picture follows the pointer: a row is 1/height of the view
+            rows = max(1, self.query_one(Viewport).size.height)
+            self.action_pan(-dx * CELL_ASPECT / rows, dy / rows)
+        else:
+            self.action_orbit(dx * DRAG_YAW, -dy * DRAG_PITCH)
+
+    def on_mouse_up(self, event: events.MouseUp) -> None:
+        if self._drag is not None:
+            event.stop()
+            self._drag = None
+            self.release_mouse()
+
+    def on_mouse_scroll_up(self, event: events.MouseScrollUp) -> None:
+        if self._over_picture(event):
+            event.stop()
+            self.action_zoom(WHEEL_ZOOM)
+
+    def on_mouse_scroll_down(self, event: events.MouseScrollDown) -> None:
+        if self._over_picture(event):
+            event.stop()
+            self.action_zoom(1 / WHEEL_ZOOM)
