@@ -17,7 +17,13 @@ over REV's. Under load a tree that cannot keep up draws fewer frames (less CPU, 
 The archive is a temporary copy of the sample archive, indexed first (`avatar daemon
 --once`), and the TUI runs with `--no-daemon` so that no ingest competes with it. The
 default database is built by the TUI at its first start, before the measurement.
-    python bench/tui_cpu.py [--against REV] [--seconds 8] [--rounds 1]
+
+`--terminal xterm-sixel` or `--terminal kitty`: the same states in a real terminal under
+Xvfb (the tests' tests/xvfb_support.py), xterm in VT340 mode drawing sixel or kitty drawing
+its graphics, at 110x36 (xterm) / 900x640 px (kitty); keys go in through tests/pty_keys.py
+(xterm ignores synthetic X events), which also counts the bytes. The terminal's own CPU is
+not counted.
+    python bench/tui_cpu.py [--against REV] [--seconds 8] [--rounds 1] [--terminal tmux|xterm-sixel|kitty]
 """
 
 from __future__ import annotations
@@ -54,12 +60,14 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / HZ
 
 
-def cpu_share(pid: int, seconds: float, output: Path) -> tuple[float, float]:
-    """The process's CPU share over `seconds`, and the bytes a second it wrote to the terminal."""
-    c0, b0, t0 = cpu_seconds(pid), output.stat().st_size, time.monotonic()
+def cpu_share(pid: int, seconds: float, output: Path, written=None) -> tuple[float, float]:
+    """The process's CPU share over `seconds`, and the bytes a second it wrote to the terminal
+    (the size of `output`, or what `written()` says)."""
+    written = written or (lambda: output.stat().st_size)
+    c0, b0, t0 = cpu_seconds(pid), written(), time.monotonic()
     time.sleep(seconds)
     dt = time.monotonic() - t0
-    return (cpu_seconds(pid) - c0) / dt, (output.stat().st_size - b0) / dt
+    return (cpu_seconds(pid) - c0) / dt, (written() - b0) / dt
 
 
 def wait_for(predicate, seconds: float) -> bool:
@@ -117,6 +125,66 @@ def measure(tree: Path, archive: Path, seconds: float) -> dict[str, tuple[float,
     return out
 
 
+def measure_in_x(tree: Path, archive: Path, seconds: float, terminal: str) -> dict[str, tuple[float, float]]:
+    """One run of the TUI from `tree` in a real terminal under Xvfb."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from xvfb_support import Display
+
+    work = archive.parent / f"x-{next(RUNS)}"
+    work.mkdir()
+    keys, pidfile = work / "keys", work / "pid"
+    os.mkfifo(keys)
+    graphics = "sixel" if terminal == "xterm-sixel" else "kitty"
+    tui = f"cd {tree} && exec {sys.executable} -m avatar tui {archive} --graphics {graphics} --no-daemon"
+    command = [sys.executable, str(ROOT / "tests" / "pty_keys.py"), str(keys), str(pidfile), "--", "sh", "-c", tui]
+
+    def press(text: str) -> None:
+        fd = os.open(keys, os.O_WRONLY)
+        try:
+            os.write(fd, text.encode())
+        finally:
+            os.close(fd)
+
+    out: dict[str, tuple[float, float]] = {}
+    with Display(log=work / "terminal.log") as d:
+        if terminal == "xterm-sixel":
+            d.xterm(command, log_stderr=False, AVATAR_CONFIG_DIR=str(work))
+        else:
+            d.kitty(command, log_stderr=False, AVATAR_CONFIG_DIR=str(work))
+        if not wait_for(lambda: pidfile.is_file() and pidfile.read_text().strip(), 30):
+            raise SystemExit(f"the TUI did not start in {terminal}: {d.log_tail()}")
+        pid = int(pidfile.read_text())
+        if not wait_for(lambda: (archive / ".avatar" / "default.avdb").is_file(), 180):
+            raise SystemExit(f"no default database in {terminal}")
+        time.sleep(8)  # loaded, the walk playing, the renderer warmed up
+        counted = Path(f"{pidfile}.bytes")
+
+        def written() -> int:
+            try:
+                return int(counted.read_text() or 0)
+            except (OSError, ValueError):
+                return 0
+
+        def share() -> tuple[float, float]:
+            return cpu_share(pid, seconds, counted, written)
+
+        out["playing"] = share()
+        press("?")
+        time.sleep(2)
+        out["covered"] = share()
+        press("\x1b")
+        time.sleep(1)
+        press("a")
+        time.sleep(2)
+        out["archive"] = share()
+        press("s")
+        time.sleep(2)
+        press(" ")
+        time.sleep(2)
+        out["paused"] = share()
+    return out
+
+
 def tree_of(rev: str, into: Path) -> Path:
     """The source tree of git revision `rev` (extracted with git archive; same venv)."""
     into.mkdir(parents=True)
@@ -130,8 +198,9 @@ def main() -> None:
     ap.add_argument("--against", metavar="REV", help="also measure this git revision's tree, for before/after ratios")
     ap.add_argument("--seconds", type=float, default=8.0, help="seconds measured per state (default 8)")
     ap.add_argument("--rounds", type=int, default=1, help="alternating rounds (default 1)")
+    ap.add_argument("--terminal", choices=("tmux", "xterm-sixel", "kitty"), default="tmux", help="where (default tmux)")
     args = ap.parse_args()
-    if TMUX is None:
+    if args.terminal == "tmux" and TMUX is None:
         raise SystemExit("tui_cpu: needs tmux")
     with tempfile.TemporaryDirectory(prefix="avatar-tui-cpu-") as tmp:
         archive = Path(tmp) / "archive"
@@ -146,13 +215,17 @@ def main() -> None:
         if args.against:
             trees = {args.against: tree_of(args.against, Path(tmp) / "before"), **trees}
         results: dict[str, list[dict[str, tuple[float, float]]]] = {name: [] for name in trees}
+        where = f"{SIZE[0]}x{SIZE[1]} half-block in tmux" if args.terminal == "tmux" else args.terminal
         print(
-            f"TUI CPU, {SIZE[0]}x{SIZE[1]} half-block in tmux, {args.seconds:g} s per state; "
+            f"TUI CPU, {where}, {args.seconds:g} s per state; "
             f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cpus"
         )
         for r in range(args.rounds):
             for name, tree in trees.items():
-                got = measure(tree, archive, args.seconds)
+                if args.terminal == "tmux":
+                    got = measure(tree, archive, args.seconds)
+                else:
+                    got = measure_in_x(tree, archive, args.seconds, args.terminal)
                 results[name].append(got)
                 figures = "  ".join(f"{s} {got[s][0]:.0%} ({got[s][1] / 1e3:.0f} kB/s)" for s in STATES)
                 print(f"  round {r + 1} {name:>10}: {figures}   (load {os.getloadavg()[0]:.1f})")
@@ -162,9 +235,10 @@ def main() -> None:
         for name, m in mean.items():
             print(f"  {name:>10}: " + "  ".join(f"{s} {m[s]:.0%} ({rate[name][s] / 1e3:.0f} kB/s)" for s in STATES))
         now = mean["this tree"]
+        targets = TARGETS if args.terminal == "tmux" else {**TARGETS, "paused": 0.01}  # issue 24: 0-1% paused
         print(
             "targets: "
-            + "  ".join(f"{s} {'ok' if now[s] <= TARGETS[s] else 'MISSED'} (<= {TARGETS[s]:.0%})" for s in STATES)
+            + "  ".join(f"{s} {'ok' if now[s] <= targets[s] else 'MISSED'} (<= {targets[s]:.0%})" for s in STATES)
         )
         if args.against:
             before = mean[args.against]

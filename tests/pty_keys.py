@@ -1,6 +1,7 @@
 """Run a command on a pty of its own inside a real terminal, passing the terminal's bytes
 through both ways, and also the bytes written to a FIFO: keys for a terminal that ignores
-synthetic X events (xterm). The command's pid goes into PIDFILE (for its CPU time).
+synthetic X events (xterm). The command's pid goes into PIDFILE (for its CPU time), and the bytes it has written to the
+terminal so far into PIDFILE.bytes (twice a second, while it writes).
 
     python tests/pty_keys.py FIFO PIDFILE -- COMMAND...
 """
@@ -13,6 +14,7 @@ import pty
 import select
 import sys
 import termios
+import time
 import tty
 
 
@@ -28,14 +30,20 @@ def main() -> None:
         f.write(str(pid))
     tty.setraw(0)
     keys = os.open(fifo, os.O_RDWR | os.O_NONBLOCK)
+    written, told, told_at = 0, -1, 0.0
     while True:
-        ready, _, _ = select.select([0, master, keys], [], [])
+        ready, _, _ = select.select([0, master, keys], [], [], 0.5)
+        if written != told and time.monotonic() - told_at >= 0.5:
+            with open(pidfile + ".bytes", "w") as f:
+                f.write(str(written))
+            told, told_at = written, time.monotonic()
         try:
             if master in ready:
                 data = os.read(master, 65536)
                 if not data:
                     break
                 os.write(1, data)
+                written += len(data)
             for fd in (0, keys):
                 if fd in ready:
                     os.write(master, os.read(fd, 4096))

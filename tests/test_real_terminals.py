@@ -315,3 +315,34 @@ def test_after_archive_then_synthesis_in_xterm_sixel_no_archive_text_stays(tmp_p
     left = panel(shot).reshape(-1, 3)
     colours = np.unique(left, axis=0)
     assert len(colours) == 1, f"the Synthesis side panel holds other pixels than its background: {colours[:5].tolist()}"
+
+
+def test_an_empty_player_shows_no_block_of_the_terminals_own_colour(tmp_path):
+    """A plain xterm (half-block): the empty Player's picture area is drawn in the app's colours.
+    Cells drawn without a colour show the terminal's own background (white in a default xterm;
+    BACKGROUND here), which made a big block where the picture goes."""
+    need(XVFB, XWD, XTERM)
+    archive = tmp_path / "archive"
+    (archive / "walk").mkdir(parents=True)
+    command = [*AVATAR, "tui", str(archive), "--no-daemon", "--screen", "player", "--graphics", "halfblock"]
+    own = np.array(BACKGROUND, np.uint8)
+
+    def own_share():  # of the window inside its border, once the app has drawn its footer
+        shot = d.screenshot()
+        ys, xs = np.nonzero((shot == own).all(axis=-1))
+        if len(ys) == 0:
+            return None
+        inner = shot[ys.min() + 4 : ys.max() - 3, xs.min() + 4 : xs.max() - 3]
+        if (inner[-8:] == own).all(axis=-1).mean() > 0.5:
+            return None
+        return float((inner == own).all(axis=-1).mean())
+
+    with Display(log=tmp_path / "terminal.log") as d:
+        d.xterm(command, vt340=False, log_stderr=False, AVATAR_CONFIG_DIR=str(tmp_path))
+        assert wait_for(lambda: own_share() is not None, 60, 0.3), f"the Player did not draw: {d.log_tail()!r}"
+        wait_for(
+            lambda: (v := own_share()) is not None and v < 0.01, 20, 0.5
+        )  # the first paint can come before the colours
+        share = own_share()
+        save_png(d.screenshot(), tmp_path / "player.png")
+    assert share is not None and share < 0.01, f"{share:.0%} of the window shows the terminal's own background"

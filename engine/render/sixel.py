@@ -39,7 +39,8 @@ DEFAULT_COLORS = 64  # a session's palette: background, grid, shadow, contact ri
 PICTURE_COLORS = 256  # one picture on its own (no palette given)
 LUT_BITS = 6  # nearest-colour table: 6 bits a channel (262144 cells)
 _SHIFT = 8 - LUT_BITS
-_GAP = 8  # a colour's pixels with a gap of more columns than this become separate segments
+_GAP = 64  # a colour's pixels with a gap of more columns than this become separate segments: fewer
+# segments cost fewer passes of the Python loop (8 -> 64: ~1.5x faster at 456x429, ~10% more bytes)
 _LONG_RUN = re.compile(rb"(.)\1{3,}")  # 4 or more equal sixels: "!N" + the sixel
 
 

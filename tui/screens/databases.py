@@ -92,7 +92,7 @@ class DatabasesScreen(Screen):
         if s.database is not None:
             for k, v in graph.stats(s.database):
                 table.add_row(Text(k), Text(v, justify="right"))
-        warnings = graph.warnings(s.database) if s.database is not None else []
+        warnings: list[str] = graph.warnings(s.database) if s.database is not None else []
         self.query_one("#db-warnings", Static).update(
             Text("\n".join(f"warning: {printable(w)}" for w in warnings), style="yellow")
         )

@@ -44,6 +44,7 @@ dialogs and this help.
 | `← →` `↑ ↓` | orbit / tilt the camera |
 | `+` `-` | zoom |
 | `shift+arrows` | pan |
+| mouse | drag over the picture to orbit, the wheel to zoom, shift-drag or right-drag to pan |
 | `c` | camera tracking on / off |
 | `r` | reset the camera |
 | `h` | the skeleton of what plays (Player) |

@@ -121,12 +121,10 @@ class Viewport(Widget):
         return [self.render_line(y).crop(crop.x, crop.right) for y in crop.line_range]
 
     def render_line(self, y: int) -> Strip:
-        if self.image is None:
-            return Strip.blank(
-                self.size.width, self.rich_style
-            )  # the panel's colour, not the terminal's (white in xterm)
+        if self.image is None:  # blank cells in the panel's colour, not the terminal's own (white in xterm)
+            return Strip.blank(self.size.width, self.rich_style)
         if self._strips is None:
             self._strips = strips_from_image(self.image)
         if y < len(self._strips):
             return self._strips[y].crop_extend(0, self.size.width, None)
-        return Strip.blank(self.size.width, self.rich_style)  # the panel's colour, not the terminal's (white in xterm)
+        return Strip.blank(self.size.width, self.rich_style)
