@@ -19,6 +19,7 @@ import engine
 from tui import graph
 from tui.app import AvatarApp
 from tui.clock import ManualClock
+from tui.screens.synthesis import middle_cut
 from tui.screenshot import screen_text
 from tui.settings_model import defaults, parse_settings
 
@@ -99,8 +100,8 @@ def test_choice_mode_and_the_rig_question_show_whole(archive, size, monkeypatch,
             check(f"choices_{tag}", text, tmp_path)
             for i, c in enumerate(screen.choices):  # each choice whole: its key, share, clip (or its start)
                 assert f"{i + 1} {screen.shares[i]}%" in text
-                name = c.clip if c.clip in text else c.clip[:8]
-                assert name in text, (c.clip, text)
+                assert middle_cut(c.clip, len(c.clip)) == c.clip  # (cut only when longer than its room)
+                assert c.clip[:6] in text and c.clip[-5:] in text, (c.clip, text)  # its start and its end
             assert sum(screen.shares) == 100
             await pilot.press("w")
             assert await until(pilot, lambda: app.screen.query("#answer"))
@@ -176,7 +177,7 @@ def test_the_key_takes_the_choice_that_was_on_screen(archive):
                 assert [(c.clip, c.frame) for c in screen.choices] == [(c.clip, c.frame) for c in listed]
             i = open_keys[-1]
             on_screen = screen.choices[i]
-            assert f"{i + 1} {screen.shares[i]}%" in text and on_screen.clip in text
+            assert f"{i + 1} {screen.shares[i]}%" in text and on_screen.clip[-5:] in text
             assert f"from frame {on_screen.frame}" in text
             before = len(screen.live.frames)
             await pilot.press(str(i + 1))
@@ -185,3 +186,10 @@ def test_the_key_takes_the_choice_that_was_on_screen(archive):
             assert await until(pilot, lambda: f"took {i + 1}: " in screen_text(app))
 
     asyncio.run(run())
+
+
+def test_a_long_clip_name_is_cut_in_the_middle():
+    assert middle_cut("walk_navigate_turns_09_12", 15) == "walk_na…s_09_12"
+    assert len(middle_cut("walk_navigate_turns_09_12", 15)) == 15
+    assert middle_cut("walk_02_01", 15) == "walk_02_01"
+    assert middle_cut("walk_navigate", 4) == "wal…"

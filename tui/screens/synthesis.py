@@ -14,6 +14,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.screen import Screen
+from textual.widget import Widget
 from textual.widgets import Header, Static
 
 from engine.text import printable
@@ -33,6 +34,17 @@ WALK_SECONDS = 20.0
 LOOKAHEAD_SECONDS = 1.0  # choice mode extends the walk when less than this is left
 
 
+def middle_cut(name: str, width: int) -> str:
+    """`name` in `width` cells, cut in the middle with … when longer: clip names of one archive
+    share their start (walk_navigate_turns_…) and differ at the end (…_09_12), so both show."""
+    if width < 1 or len(name) <= width:
+        return name
+    if width < 5:
+        return name[: width - 1] + "…"
+    tail = (width - 1) // 2
+    return name[: width - 1 - tail] + "…" + name[len(name) - tail :]
+
+
 def _int_or_error(v: str) -> str:
     try:
         int(v)
@@ -50,6 +62,13 @@ class ChoiceRow(Horizontal):
         yield RootMiniMap()
         yield Static("", markup=False)
 
+    def _room(self) -> int:
+        """Cells for the text beside the preview (the side panel's width less the preview's and
+        the padding; known before this row is first laid out)."""
+        side = self.parent.content_size.width if isinstance(self.parent, Widget) else 0
+        preview = self.query_one(RootMiniMap).styles.width
+        return side - int(preview.value if preview is not None else 0) - 2
+
     def show(
         self, choice: graph.Choice | None, past=None, share: int = 0, fps: float = 30.0, passed: bool = False
     ) -> None:
@@ -64,11 +83,11 @@ class ChoiceRow(Horizontal):
         t.append(f"{self.index + 1}", style="dim reverse" if passed else "bold reverse")
         if passed:
             t.append(" passed\n", style="dim")
-            t.append(printable(choice.clip), style="dim strike")
+            t.append(middle_cut(printable(choice.clip), self._room()), style="dim strike")
         else:
             t.append(f" {share}%", style="bold")
             t.append(f"  in {choice.frames_ahead / fps:.1f} s\n")
-            t.append(printable(choice.clip), style="cyan")
+            t.append(middle_cut(printable(choice.clip), self._room()), style="cyan")
             t.append(f"\nfrom frame {choice.frame}")
         self.query_one(Static).update(t)
 
