@@ -125,7 +125,7 @@ def measure(tree: Path, archive: Path, seconds: float) -> dict[str, tuple[float,
     return out
 
 
-def measure_in_x(tree: Path, archive: Path, seconds: float, terminal: str) -> dict[str, tuple[float, float]]:
+def measure_in_x(tree: Path, archive: Path, seconds: float, terminal: str) -> dict[str, tuple[float, ...]]:
     """One run of the TUI from `tree` in a real terminal under Xvfb."""
     sys.path.insert(0, str(ROOT / "tests"))
     from xvfb_support import Display
@@ -145,7 +145,7 @@ def measure_in_x(tree: Path, archive: Path, seconds: float, terminal: str) -> di
         finally:
             os.close(fd)
 
-    out: dict[str, tuple[float, float]] = {}
+    out: dict[str, tuple[float, ...]] = {}
     with Display(log=work / "terminal.log") as d:
         if terminal == "xterm-sixel":
             d.xterm(command, log_stderr=False, AVATAR_CONFIG_DIR=str(work))
@@ -159,14 +159,18 @@ def measure_in_x(tree: Path, archive: Path, seconds: float, terminal: str) -> di
         time.sleep(8)  # loaded, the walk playing, the renderer warmed up
         counted = Path(f"{pidfile}.bytes")
 
-        def written() -> int:
+        def counts() -> tuple[int, int]:  # bytes written, pictures begun (tests/pty_keys.py)
             try:
-                return int(counted.read_text() or 0)
+                b, n = counted.read_text().split()
+                return int(b), int(n)
             except (OSError, ValueError):
-                return 0
+                return 0, 0
 
-        def share() -> tuple[float, float]:
-            return cpu_share(pid, seconds, counted, written)
+        def share() -> tuple[float, float, float]:
+            """CPU share, bytes a second and pictures a second."""
+            n0, t0 = counts()[1], time.monotonic()
+            cpu, rate = cpu_share(pid, seconds, counted, lambda: counts()[0])
+            return cpu, rate, (counts()[1] - n0) / (time.monotonic() - t0)
 
         out["playing"] = share()
         press("?")
@@ -214,7 +218,7 @@ def main() -> None:
         trees = {"this tree": ROOT}
         if args.against:
             trees = {args.against: tree_of(args.against, Path(tmp) / "before"), **trees}
-        results: dict[str, list[dict[str, tuple[float, float]]]] = {name: [] for name in trees}
+        results: dict[str, list[dict[str, tuple[float, ...]]]] = {name: [] for name in trees}
         where = f"{SIZE[0]}x{SIZE[1]} half-block in tmux" if args.terminal == "tmux" else args.terminal
         print(
             f"TUI CPU, {where}, {args.seconds:g} s per state; "
@@ -222,12 +226,18 @@ def main() -> None:
         )
         for r in range(args.rounds):
             for name, tree in trees.items():
+                got: dict[str, tuple[float, ...]]
                 if args.terminal == "tmux":
-                    got = measure(tree, archive, args.seconds)
+                    got = dict(measure(tree, archive, args.seconds))
                 else:
                     got = measure_in_x(tree, archive, args.seconds, args.terminal)
                 results[name].append(got)
                 figures = "  ".join(f"{s} {got[s][0]:.0%} ({got[s][1] / 1e3:.0f} kB/s)" for s in STATES)
+                if len(got["playing"]) > 2:  # a real terminal: pictures a second, CPU per picture
+                    cpu, _, pictures = got["playing"]
+                    figures += (
+                        f"   playing: {pictures:.1f} pictures/s, {1e3 * cpu / max(pictures, 1e-9):.1f} ms CPU each"
+                    )
                 print(f"  round {r + 1} {name:>10}: {figures}   (load {os.getloadavg()[0]:.1f})")
         mean = {name: {s: sum(g[s][0] for g in runs) / len(runs) for s in STATES} for name, runs in results.items()}
         rate = {name: {s: sum(g[s][1] for g in runs) / len(runs) for s in STATES} for name, runs in results.items()}

@@ -1,7 +1,8 @@
 """Run a command on a pty of its own inside a real terminal, passing the terminal's bytes
 through both ways, and also the bytes written to a FIFO: keys for a terminal that ignores
-synthetic X events (xterm). The command's pid goes into PIDFILE (for its CPU time), and the bytes it has written to the
-terminal so far into PIDFILE.bytes (twice a second, while it writes).
+synthetic X events (xterm). The command's pid goes into PIDFILE (for its CPU time); the bytes it has written to the
+terminal so far, and the pictures (sixel or kitty images begun), go into PIDFILE.bytes as
+"BYTES PICTURES" (twice a second, while it writes).
 
     python tests/pty_keys.py FIFO PIDFILE -- COMMAND...
 """
@@ -17,6 +18,8 @@ import termios
 import time
 import tty
 
+PICTURE_STARTS = (b"\x1bP0;0;0q", b"\x1b_Ga=T")  # a sixel picture, a kitty transmit-and-show
+
 
 def main() -> None:
     fifo, pidfile, sep, *command = sys.argv[1:]
@@ -30,12 +33,13 @@ def main() -> None:
         f.write(str(pid))
     tty.setraw(0)
     keys = os.open(fifo, os.O_RDWR | os.O_NONBLOCK)
-    written, told, told_at = 0, -1, 0.0
+    written, pictures, told, told_at = 0, 0, -1, 0.0
+    tail = b""  # the end of the last read: a picture's start can be cut in two
     while True:
         ready, _, _ = select.select([0, master, keys], [], [], 0.5)
         if written != told and time.monotonic() - told_at >= 0.5:
             with open(pidfile + ".bytes", "w") as f:
-                f.write(str(written))
+                f.write(f"{written} {pictures}")
             told, told_at = written, time.monotonic()
         try:
             if master in ready:
@@ -44,6 +48,10 @@ def main() -> None:
                     break
                 os.write(1, data)
                 written += len(data)
+                seen = tail + data
+                pictures += sum(seen.count(start) for start in PICTURE_STARTS)
+                tail = seen[-8:]
+                pictures -= sum(tail.count(start) for start in PICTURE_STARTS)  # counted with the next read
             for fd in (0, keys):
                 if fd in ready:
                     os.write(master, os.read(fd, 4096))
