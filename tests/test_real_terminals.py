@@ -327,13 +327,14 @@ def test_an_empty_player_shows_no_block_of_the_terminals_own_colour(tmp_path):
     command = [*AVATAR, "tui", str(archive), "--no-daemon", "--screen", "player", "--graphics", "halfblock"]
     own = np.array(BACKGROUND, np.uint8)
 
-    def own_share():  # of the window inside its border, once the app has drawn its footer
+    def own_share():  # of what the app drew (a busy machine can start it smaller than the window)
         shot = d.screenshot()
-        ys, xs = np.nonzero((shot == own).all(axis=-1))
-        if len(ys) == 0:
+        try:
+            y0, y1, x0, x1 = drawn_box(shot)
+        except ValueError:  # no window yet, or nothing drawn in it
             return None
-        inner = shot[ys.min() + 4 : ys.max() - 3, xs.min() + 4 : xs.max() - 3]
-        if (inner[-8:] == own).all(axis=-1).mean() > 0.5:
+        inner = shot[y0:y1, x0:x1]
+        if inner.shape[0] < 100 or (inner[-8:] == own).all(axis=-1).mean() > 0.5:  # no footer yet
             return None
         return float((inner == own).all(axis=-1).mean())
 

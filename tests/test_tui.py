@@ -82,7 +82,12 @@ def test_player_plays_deterministically_on_the_injected_clock(indexed_archive):
             table.move_cursor(row=[r.category for r in app.entries].index("walk"))
             await pilot.press("enter")
             assert await until(
-                pilot, lambda: type(app.screen).__name__ == "PlayerScreen" and app.screen.item is not None
+                pilot,
+                lambda: (
+                    type(app.screen).__name__ == "PlayerScreen"
+                    and app.screen.item is not None
+                    and app.screen.query("PlayerView")
+                ),
             )
             view = app.screen.view
             viewport = view.query_one("Viewport")

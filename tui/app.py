@@ -37,9 +37,6 @@ SCREENS_BY_NAME: dict[str, str] = {
     "steering": "tui.screens.steering:SteeringScreen",
 }
 
-# pictures a second when --fps is not given: a sixel picture costs several times a half-block or
-# kitty one to encode (docs/benchmarks.md, "TUI CPU in real terminals")
-DEFAULT_FPS = {"halfblock": 30.0, "kitty": 30.0, "sixel": 15.0}
 POLL_SECONDS = 0.5
 PREPARE_SECONDS = 1.0  # after start, the Archive screen is made in the background
 
@@ -67,7 +64,7 @@ class AvatarApp(App):
         renderer: str = "auto",
         default_database: bool = True,
         start_screen: str = "archive",
-        fps: float | None = None,
+        fps: float = 30.0,
     ) -> None:
         super().__init__()
         self.archive_root = Path(archive_root).resolve()
@@ -76,7 +73,7 @@ class AvatarApp(App):
         self.want_daemon = start_daemon
         self.want_default_database = default_database
         self.start_screen = start_screen
-        self.fps = float(fps) if fps is not None else DEFAULT_FPS.get(graphics, 30.0)
+        self.fps = fps
         self.feed = archive_feed.ArchiveFeed(self.archive_root)
         self.entries: list = []
         self._polling = False

@@ -4,6 +4,7 @@ one thread), keeps only the newest request per viewport and posts FrameReady bac
 from __future__ import annotations
 
 import threading
+import time
 import weakref
 from dataclasses import dataclass
 from typing import Any
@@ -60,6 +61,8 @@ class RenderThread:
         self._thread = threading.Thread(target=self._run, name="avatar-render", daemon=True)
         self.renderer_name = "(starting)"
         self.frames_drawn = 0
+        # per viewport, the CPU seconds its last pictures took here (render + encode; smoothed)
+        self._cost: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
         self.error: str | None = None
 
     def start(self) -> None:
@@ -69,6 +72,10 @@ class RenderThread:
         with self._cond:
             self._pending[id(target)] = (target, request)
             self._cond.notify()
+
+    def cost(self, target) -> float:
+        """CPU seconds a picture for `target` takes on this thread (0 until one is drawn)."""
+        return float(self._cost.get(target, 0.0))
 
     def stop(self) -> None:
         with self._cond:
@@ -92,6 +99,7 @@ class RenderThread:
                 if self._stop:
                     break
                 _, (target, req) = self._pending.popitem()
+            started = time.thread_time()
             try:
                 if size != (req.width, req.pixel_height):
                     renderer.resize(req.width, req.pixel_height)
@@ -117,6 +125,9 @@ class RenderThread:
                 elif getattr(target, "graphics", None) in ("sixel", "kitty"):
                     encoded = target.picture_codes(image)  # sixel / kitty codes, here too: off the event loop
                 self.frames_drawn += 1
+                spent = time.thread_time() - started
+                before = self._cost.get(target)
+                self._cost[target] = spent if before is None else 0.8 * before + 0.2 * spent
             except Exception as exc:  # keep the thread alive; after repeated failures, the sketch
                 self.error = f"{type(exc).__name__}: {exc}"
                 failures += 1

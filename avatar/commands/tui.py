@@ -23,9 +23,9 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--fps",
         type=value(validate.DISPLAY_FPS),
-        default=None,
-        help="at most this many pictures a second (default 30, with sixel 15: each sixel picture costs "
-        "far more to encode; lower it on a slow SSH link: a half-block frame is ~25 KB)",
+        default=30.0,
+        help="at most this many pictures a second (default 30; lower it on a slow SSH link: "
+        "a half-block frame is ~25 KB)",
     )
     p.add_argument("--no-daemon", action="store_true", help="do not start the archive daemon")
     p.add_argument(

@@ -31,6 +31,9 @@ DRAG_YAW, DRAG_PITCH = 3.0, 5.0
 CELL_ASPECT = 0.5  # a cell's width over its height
 WHEEL_ZOOM = 1.15
 STATUS_SECONDS = 0.1  # while playing, the status line and the timeline move at most this often
+# sixel and kitty pictures cost many times a half-block one (docs/benchmarks.md): while playing, a
+# new one is asked for only when the last one's CPU time, over this share of a core, has passed
+PICTURE_CPU_SHARE = 0.3
 
 
 class PlayerView(Vertical, can_focus=True):
@@ -90,6 +93,7 @@ class PlayerView(Vertical, can_focus=True):
         self._stale = False  # a picture is owed (asked for while hidden)
         self._status_time = float("-inf")
         self._drag: tuple[int, int, str] | None = None  # (x, y, "orbit" or "pan") of a mouse drag
+        self._next_picture = float("-inf")  # sixel / kitty while playing: no new picture before this
 
     def compose(self) -> ComposeResult:
         yield Viewport(self.graphics, id="viewport")
@@ -191,6 +195,11 @@ class PlayerView(Vertical, can_focus=True):
             return
         self._stale = False
         viewport = self.query_one(Viewport)
+        if playing and viewport.graphics != "halfblock":
+            now = self.clock()
+            if now < self._next_picture:
+                return
+            self._next_picture = now + self.render_thread.cost(viewport) / PICTURE_CPU_SHARE
         pos = self._positions[f]
         tracked = np.array([pos[0, 0], self._still_centre[1], pos[0, 2]])
         centre = tracked if self.camera.tracking else self._still_centre
@@ -248,6 +257,8 @@ class PlayerView(Vertical, can_focus=True):
             self.playback.toggle()
             self._last_time = self.clock()
             self._show_position()
+            if not self.playback.playing and self.query_one(Viewport).graphics != "halfblock":
+                self.show_frame()  # paused: the picture of the frame shown (one may have been skipped)
             self._update_timer()
 
     def action_stop(self) -> None:
