@@ -154,9 +154,6 @@ def measure_in_x(tree: Path, archive: Path, seconds: float, terminal: str) -> di
         if not wait_for(lambda: pidfile.is_file() and pidfile.read_text().strip(), 30):
             raise SystemExit(f"the TUI did not start in {terminal}: {d.log_tail()}")
         pid = int(pidfile.read_text())
-        if not wait_for(lambda: (archive / ".avatar" / "default.avdb").is_file(), 180):
-            raise SystemExit(f"no default database in {terminal}")
-        time.sleep(8)  # loaded, the walk playing, the renderer warmed up
         counted = Path(f"{pidfile}.bytes")
 
         def counts() -> tuple[int, int]:  # bytes written, pictures begun (tests/pty_keys.py)
@@ -172,19 +169,38 @@ def measure_in_x(tree: Path, archive: Path, seconds: float, terminal: str) -> di
             cpu, rate = cpu_share(pid, seconds, counted, lambda: counts()[0])
             return cpu, rate, (counts()[1] - n0) / (time.monotonic() - t0)
 
+        def playing() -> None:  # new pictures arrive (a busy machine takes its time)
+            n = counts()[1]
+            if not wait_for(lambda: counts()[1] >= n + 5, 180):
+                raise SystemExit(f"no pictures in {terminal}: {d.log_tail()}")
+
+        def still() -> None:  # no new picture for 1.5 s
+            last = [counts()[1], time.monotonic()]
+
+            # (a picture still on its way when the key arrived is not counted in the next state)
+            def quiet() -> bool:
+                n = counts()[1]
+                if n != last[0]:
+                    last[:] = [n, time.monotonic()]
+                return time.monotonic() - last[1] >= 1.5
+
+            wait_for(quiet, 60)
+
+        playing()
+        time.sleep(2)  # the renderer warmed up
         out["playing"] = share()
         press("?")
-        time.sleep(2)
+        still()
         out["covered"] = share()
         press("\x1b")
         time.sleep(1)
         press("a")
-        time.sleep(2)
+        still()
         out["archive"] = share()
         press("s")
-        time.sleep(2)
+        playing()
         press(" ")
-        time.sleep(2)
+        still()
         out["paused"] = share()
     return out
 
