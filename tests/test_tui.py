@@ -86,7 +86,7 @@ def test_player_plays_deterministically_on_the_injected_clock(indexed_archive):
                 lambda: (
                     type(app.screen).__name__ == "PlayerScreen"
                     and app.screen.item is not None
-                    and app.screen.query("PlayerView")
+                    and app.screen.query("PlayerView Viewport")  # composed (a busy machine takes its time)
                 ),
             )
             view = app.screen.view
