@@ -16,6 +16,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.screen import Screen
+from textual.widget import Widget
 from textual.widgets import Header, Static
 
 from engine.export.formats import SAVE_SUFFIXES, WRITABLE
@@ -36,6 +37,17 @@ WALK_SECONDS = 20.0
 LOOKAHEAD_SECONDS = 1.0  # choice mode extends the walk when less than this is left
 
 
+def middle_cut(name: str, width: int) -> str:
+    """`name` in `width` cells, cut in the middle with … when longer: clip names of one archive
+    share their start (walk_navigate_turns_…) and differ at the end (…_09_12), so both show."""
+    if width < 1 or len(name) <= width:
+        return name
+    if width < 5:
+        return name[: width - 1] + "…"
+    tail = (width - 1) // 2
+    return name[: width - 1 - tail] + "…" + name[len(name) - tail :]
+
+
 def _int_or_error(v: str) -> str:
     try:
         int(v)
@@ -53,19 +65,34 @@ class ChoiceRow(Horizontal):
         yield RootMiniMap()
         yield Static("", markup=False)
 
-    def show(self, choice: graph.Choice | None, past=None) -> None:
+    def _room(self) -> int:
+        """Cells for the text beside the preview (the side panel's width less the preview's and
+        the padding; known before this row is first laid out)."""
+        side = self.parent.content_size.width if isinstance(self.parent, Widget) else 0
+        preview = self.query_one(RootMiniMap).styles.width
+        return side - int(preview.value if preview is not None else 0) - 2
+
+    def show(
+        self, choice: graph.Choice | None, past=None, share: int = 0, fps: float = 30.0, passed: bool = False
+    ) -> None:
+        """A choice as its key takes it: `share` its chance among those listed (%). A choice
+        the walk has `passed` stays in its place, marked, until the list is new."""
         self.display = choice is not None
         if choice is None:
             return
         self.query_one(RootMiniMap).set_path(choice.root_path, past)
-        # one fact a line, cut with … when narrow: a clip name is never wrapped mid-word
-        t = Text(no_wrap=True, overflow="ellipsis")
-        t.append(f"{self.index + 1}", style="bold reverse")
-        t.append(f" p {choice.probability:.0%}\n", style="bold")
-        t.append(f"in {choice.frames_ahead} frames")
-        t.append(f" · {printable(choice.leads_to)}\n" if choice.leads_to else "\n", style="green")
-        t.append(printable(choice.clip), style="cyan")
-        t.append(f"\nframe {choice.frame}")
+        # one fact a line, cut with … when narrow (CSS: no wrapping): a clip name is never wrapped mid-word
+        t = Text()
+        t.append(f"{self.index + 1}", style="dim reverse" if passed else "bold reverse")
+        if passed:
+            t.append(" passed\n", style="dim")
+            t.append(middle_cut(printable(choice.clip), self._room()), style="dim strike")
+        else:
+            t.append(f" {share}%", style="bold")
+            t.append(f"  in {choice.frames_ahead / fps:.1f} s")
+            t.append(f" · {printable(choice.leads_to)}\n" if choice.leads_to else "\n", style="green")
+            t.append(middle_cut(printable(choice.clip), self._room()), style="cyan")
+            t.append(f"\nfrom frame {choice.frame}")
         self.query_one(Static).update(t)
 
 
@@ -85,7 +112,9 @@ class SynthesisScreen(Screen):
         self.seed = 1
         self.choice_mode = False
         self.live: graph.LiveWalk | None = None
-        self.choices: list[graph.Choice] = []
+        self.choices: list[graph.Choice] = []  # the choices on screen, as each stands now (key i + 1 takes choices[i])
+        self.open: list[bool] = []  # which of them the walk has not passed yet
+        self.shares: list[int] = []  # their chances among themselves, % (summing to 100)
         self.item = None
         self.transitions: list[str] = []
 
@@ -121,6 +150,8 @@ class SynthesisScreen(Screen):
         t = Text()
         t.append(f"seed {self.seed}", style="bold")
         t.append(f"   {'choice mode' if self.choice_mode else 'random walk'}\n")
+        if self.choice_mode:
+            t.append("% chance among the choices shown\n", style="dim")
         if self.database is None:
             problem = graph.available()
             t.append(printable(problem) if problem else "no database yet (building the default…)", style="yellow")
@@ -186,8 +217,14 @@ class SynthesisScreen(Screen):
         past = None
         if self.live is not None:
             past = self.live.root_path_so_far()
+        fps = self.database.settings.fps if self.database is not None else 30.0
         for i in range(TOP_K):
-            self.query_one(f"#choice-{i}", ChoiceRow).show(self.choices[i] if i < len(self.choices) else None, past)
+            if i < len(self.choices):
+                self.query_one(f"#choice-{i}", ChoiceRow).show(
+                    self.choices[i], past, self.shares[i], fps, passed=not self.open[i]
+                )
+            else:
+                self.query_one(f"#choice-{i}", ChoiceRow).show(None)
 
     def _log(self) -> None:
         self.query_one("#synth-log", Static).update(
@@ -203,7 +240,7 @@ class SynthesisScreen(Screen):
             self.seed = random.randrange(1, 100000)
         self.choice_mode = False
         self.live = None
-        self.choices = []
+        self.choices, self.open, self.shares = [], [], []
         self.show_choices()
         self.show_state("walking…")
         self.run_worker(lambda: self._walk(self.database, self.seed), thread=True, exclusive=True, group="walk")
@@ -239,7 +276,7 @@ class SynthesisScreen(Screen):
         if self.choice_mode:
             self.choice_mode = False
             self.live = None
-            self.choices = []
+            self.choices, self.open, self.shares = [], [], []
             self.show_choices()
             self.show_state()
             return
@@ -261,17 +298,41 @@ class SynthesisScreen(Screen):
         self._refresh_choices()
 
     def _refresh_choices(self) -> None:
-        """The top choices, the most probable first (keys 1-9 take them in that order)."""
+        """A new list: the top choices, the most probable first (keys 1-9 take them in that
+        order), each with its chance among them. It stays on screen until one is taken or the
+        walk has passed them all (`_age_choices`): what a key takes is what is shown."""
         choices = self.live.choices(TOP_K) if self.live is not None else []
         self.choices = sorted(choices, key=lambda c: (-c.probability, c.frames_ahead))
+        self.open = [True] * len(self.choices)
+        self.shares = graph.shares([c.probability for c in self.choices])
         self.show_choices()
+
+    def _age_choices(self) -> None:
+        """The walk grew: each choice shown counts down, or is marked passed in its place;
+        once all have passed, a new list."""
+        assert self.live is not None  # in choice mode
+        for i, c in enumerate(self.choices):
+            now = self.live.still_open(c) if self.open[i] else None
+            if now is None:
+                self.open[i] = False
+            else:
+                self.choices[i] = now
+        if any(self.open):
+            self.show_choices()
+        else:
+            self._refresh_choices()
 
     def action_pick(self, index: int) -> None:
         if not self.choice_mode or self.live is None or index >= len(self.choices):
             return
-        c = self.choices[index]
+        c = self.live.still_open(self.choices[index]) if self.open[index] else None
+        if c is None:
+            self.open[index] = False
+            self.show_choices()
+            self.app.notify(f"The walk has passed choice {index + 1}; take another.", timeout=2)
+            return
         self.live.take(c)
-        self.transitions.append(f"took {index + 1}: {printable(c.clip)}:{c.frame} ({c.probability:.0%})")
+        self.transitions.append(f"took {index + 1}: {printable(c.clip)}:{c.frame} ({self.shares[index]}%)")
         self._log()
         self._play_live()
         self._refresh_choices()
@@ -289,12 +350,13 @@ class SynthesisScreen(Screen):
             return
         left = self.item.motion.num_frames - 1 - message.frame
         if left < LOOKAHEAD_SECONDS * self.item.motion.fps:
-            c = self.live.take_default()
+            ahead = [c for c, o in zip(self.choices, self.open, strict=True) if o]
+            c = self.live.take_default(max(ahead, key=lambda c: c.frames_ahead) if ahead else None)
             if c is not None:
                 self.transitions.append(f"auto: {printable(c.clip)}:{c.frame} ({c.probability:.0%})")
                 self._log()
             self._play_live()
-            self._refresh_choices()
+            self._age_choices()
 
     # ---- saving -----------------------------------------------------------------------
     def action_save(self) -> None:
