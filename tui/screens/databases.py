@@ -94,7 +94,13 @@ class DatabasesScreen(Screen):
                 table.add_row(Text(k), Text(v, justify="right"))
         warnings: list[str] = graph.warnings(s.database) if s.database is not None else []
         self.query_one("#db-warnings", Static).update(
-            Text("\n".join(f"warning: {printable(w)}" for w in warnings), style="yellow")
+            # one line each, cut with … where narrow (the whole text: avatar db info)
+            Text(
+                "\n".join(f"warning: {printable(w)}" for w in warnings),
+                style="yellow",
+                no_wrap=True,
+                overflow="ellipsis",
+            )
         )
         self.query_one("#db-warnings", Static).display = bool(warnings)
         st = Text("settings\n", style="bold")

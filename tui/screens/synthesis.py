@@ -89,10 +89,11 @@ class ChoiceRow(Horizontal):
             t.append(middle_cut(printable(choice.clip), self._room()), style="dim strike")
         else:
             t.append(f" {share}%", style="bold")
-            t.append(f"  in {choice.frames_ahead / fps:.1f} s")
-            t.append(f" · {printable(choice.leads_to)}\n" if choice.leads_to else "\n", style="green")
+            t.append(f"  in {choice.frames_ahead / fps:.1f} s\n")
             t.append(middle_cut(printable(choice.clip), self._room()), style="cyan")
             t.append(f"\nfrom frame {choice.frame}")
+            if choice.leads_to:  # what it leads to (Lee's higher layer): a label and where the root goes
+                t.append(f" · {printable(choice.leads_to)}", style="green")
         self.query_one(Static).update(t)
 
 
