@@ -123,3 +123,30 @@ def test_the_steering_screen_plays_an_action_asked_for_and_steers_on(archive):
             assert screen.controller.desired_heading == heading  # steering was never dropped
 
     asyncio.run(run())
+
+
+def test_an_action_key_on_the_player_reaches_its_label(archive):
+    clock = ManualClock()
+    fps = 30.0
+
+    async def run():
+        app = AvatarApp(archive, clock=clock, start_daemon=False, renderer="sketch")
+        async with app.run_test(size=(120, 40)) as pilot:
+            assert await until(pilot, seconds=15.0, predicate=lambda: app.session.database is not None)
+            db = app.session.database
+            app.play(graph.random_walk(db, 3, 4.0))
+            await pilot.pause(0.05)
+            screen = app.screen
+            assert "F2 jump · F3 run · F4 walk" in screen_text(app)
+            await pilot.press("f3")
+            assert "asked for run: in " in screen_text(app)
+            for _ in range(int(3 * fps)):
+                f = graph.frame_at(db, screen.item, int(screen.view.playback.frame))
+                if f is not None and "run" in db.frame_labels(f):
+                    break
+                clock.advance(1 / fps)
+                await pilot.pause(0.01)
+            else:
+                raise AssertionError("run never showed on the Player")
+
+    asyncio.run(run())

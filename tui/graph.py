@@ -250,6 +250,21 @@ def frame_at(db, item: PlayItem, index: int) -> int | None:
     return int(db.starts[c] + seg.source_frame + index - seg.start)
 
 
+def request_from(db, seed: int, item: PlayItem, shown: int, label: str):
+    """An action request from the frame on screen of a played item (not yet a live walk): a
+    LiveWalk that starts at that frame, where the avatar stands and faces, planned to `label`.
+    Returns (walk, plan), or None when the frame is not the database's;
+    engine.control.actions.Unreachable says why the label cannot be reached."""
+    from engine import quat
+
+    frame = frame_at(db, item, shown)
+    if frame is None:
+        return None
+    m = item.motion
+    live = LiveWalk(db, seed, frame, m.root[shown][[0, 2]], float(quat.yaw(m.rotations[shown][0])))
+    return live, live.request(label, 0)
+
+
 class LiveWalk:
     """Choice mode: a walk that grows as it plays (engine.synthesis.Walker). `choices(k)`
     lists the transitions ahead of its end, `take(choice)` walks on through that one,

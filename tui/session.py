@@ -48,7 +48,7 @@ class DatabaseSession:
     def _tell(self, message) -> None:
         if isinstance(message, Progress):
             self.history = self.history[-199:] + [message]
-        for name in ("databases", "synthesis"):
+        for name in ("databases", "synthesis", "player"):
             if self.app.is_screen_installed(name):
                 self.app.get_screen(name).post_message(message)
         if not isinstance(message, Progress) or message.done:

@@ -1,5 +1,6 @@
 """Player screen: the viewport fed by the render thread, transport and camera keys,
-the frame number, the current clip and each transition as it happens."""
+the frame number, the current clip and each transition as it happens. With a database, F2-F9
+ask for its labels from the frame on screen, as on the Synthesis screen (tui.graph.request_from)."""
 
 from __future__ import annotations
 
@@ -12,13 +13,16 @@ from textual.widgets import Header, RichLog, Static
 
 from engine.text import printable
 
-from ..messages import FrameShown, PlayItem, Segment
+from .. import graph
+from ..messages import DatabaseReady, FrameShown, PlayItem, Segment
+from ..widgets import action_keys
+from ..widgets.action_keys import action_keys_text
 from ..widgets.footer import KeysFooter
 from ..widgets.player_view import PlayerView
 
 
 class PlayerScreen(Screen):
-    BINDINGS = [Binding("h", "hierarchy", "Hierarchy")]
+    BINDINGS = [Binding("h", "hierarchy", "Hierarchy"), *action_keys.BINDINGS]
 
     def __init__(self, view_args: dict, **kwargs) -> None:
         super().__init__(**kwargs)
@@ -39,6 +43,7 @@ class PlayerScreen(Screen):
                     markup=False,
                 )
                 yield Static("", id="now-error", markup=False)
+                yield Static("", id="player-actions", markup=False)
                 yield RichLog(id="transitions", markup=False, max_lines=200)
         yield KeysFooter()
 
@@ -47,6 +52,7 @@ class PlayerScreen(Screen):
         if self.item is not None:
             self._start(self.item)
         self.query_one(PlayerView).focus()
+        self._show_actions()
 
     @property
     def view(self) -> PlayerView:
@@ -100,6 +106,47 @@ class PlayerScreen(Screen):
         self.query_one("#now", Static).update(t)
         if rt.error:
             self.query_one("#now-error", Static).update(Text(printable(rt.error), style="yellow"))
+
+    # ---- action requests (the database's labels, F2-F9) --------------------------------
+    def action_labels(self) -> tuple[str, ...]:
+        db = self.app.session.database  # type: ignore[attr-defined]  # Screen.app is App[Any]
+        return graph.label_names(db)[:8] if db is not None else ()
+
+    def _show_actions(self) -> None:
+        """The row of action keys; absent without a database."""
+        row = self.query_one("#player-actions", Static)
+        names = self.action_labels()
+        row.display = bool(names)
+        row.update(action_keys_text(names))
+
+    def on_database_ready(self, message: DatabaseReady) -> None:
+        self._show_actions()
+
+    def action_request(self, index: int) -> None:
+        """Ask for the index-th label from the frame on screen: the walk planned to it plays here."""
+        from engine.control.actions import Unreachable
+
+        names = self.action_labels()
+        db = self.app.session.database  # type: ignore[attr-defined]  # Screen.app is App[Any]
+        playback = self.view.playback
+        if db is None or self.item is None or playback is None or index >= len(names):
+            return
+        log = self.query_one("#transitions", RichLog)
+        try:
+            started = graph.request_from(db, 1, self.item, int(playback.frame), names[index])
+        except Unreachable as exc:
+            log.write(Text(f"{printable(names[index])}: {printable(str(exc))}", style="yellow"))
+            return
+        if started is None:
+            log.write(Text(f"{printable(names[index])}: the frame on screen is not in the database", style="yellow"))
+            return
+        live, plan = started
+        self.play(live.item())
+        if self.view.playback is not None:
+            self.view.playback.loop = False
+        self.query_one("#transitions", RichLog).write(
+            Text(f"asked for {printable(plan.label)}: in {plan.seconds:.1f} s", style="bold")
+        )
 
     def action_hierarchy(self) -> None:
         """The skeleton of what plays (the clip's own file when it came from the archive)."""

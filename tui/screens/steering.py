@@ -31,6 +31,8 @@ from engine.text import printable
 from ..camera import Camera
 from ..messages import DatabaseReady
 from ..render_thread import RenderRequest
+from ..widgets import action_keys
+from ..widgets.action_keys import action_keys_text
 from ..widgets.footer import KeysFooter
 from ..widgets.steering_map import (  # noqa: F401  (the map's names stay importable from here)
     ACTUAL_C,
@@ -99,7 +101,7 @@ class SteeringScreen(SceneEditing, PathLaying, Screen):
         Binding("w", "walk_to_cursor", "Walk to the cursor", show=False),
         Binding("ctrl+s", "save_scene", "Save scene", show=False),
         Binding("ctrl+o", "load_scene", "Load scene", show=False),
-        *[Binding(f"f{i}", f"request({i - 2})", f"Action {i - 1}", show=False) for i in range(2, 10)],
+        *action_keys.BINDINGS,
     ]
 
     def __init__(self, view_args: dict, **kwargs) -> None:
@@ -369,10 +371,9 @@ class SteeringScreen(SceneEditing, PathLaying, Screen):
             t.append("arrows move · Enter/click drop · Backspace undo · f walk · c clear · Esc steer", style="dim")
         else:
             t.append("←/→ turn · ↑/↓ faster/slower · space stop · m path mode · o obstacles", style="dim")
-        for i, name in enumerate(self.action_labels()):
-            t.append("\n" if i == 0 else " · ", style="dim")
-            t.append(f"F{i + 2}", style="bold reverse")
-            t.append(f" {printable(name)}")
+        if self.action_labels():
+            t.append("\n")
+            t.append(action_keys_text(self.action_labels()))
         self.query_one("#steer-state", Static).update(t)
 
     # ---- steer mode ---------------------------------------------------------------------

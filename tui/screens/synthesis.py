@@ -23,6 +23,8 @@ from engine.text import printable
 
 from .. import graph
 from ..messages import DatabaseReady, FrameShown, Progress
+from ..widgets import action_keys
+from ..widgets.action_keys import action_keys_text
 from ..widgets.footer import KeysFooter
 from ..widgets.minimap import RootMiniMap
 from ..widgets.player_view import PlayerView
@@ -76,7 +78,7 @@ class SynthesisScreen(Screen):
         Binding("m", "choice_mode", "Choice mode"),
         Binding("w", "save", "Save"),
         *[Binding(str(i), f"pick({i - 1})", f"Take {i}", show=False) for i in range(1, 10)],
-        *[Binding(f"f{i}", f"request({i - 2})", f"Action {i - 1}", show=False) for i in range(2, 10)],
+        *action_keys.BINDINGS,
     ]
 
     def __init__(self, view_args: dict, **kwargs) -> None:
@@ -129,17 +131,7 @@ class SynthesisScreen(Screen):
             t.append(printable(note) + "\n")
         t.append("n walk · e seed · m choices · w save", style="dim")
         self.query_one("#synth-state", Static).update(t)
-        self.query_one("#synth-actions", Static).update(self._actions_text())
-
-    def _actions_text(self) -> Text:
-        """The row of action keys: F2 the first label, F3 the next..."""
-        t = Text()
-        for i, name in enumerate(self.action_labels()):
-            if i:
-                t.append(" · ", style="dim")
-            t.append(f"F{i + 2}", style="bold reverse")
-            t.append(f" {printable(name)}")
-        return t
+        self.query_one("#synth-actions", Static).update(action_keys_text(self.action_labels()))
 
     def action_labels(self) -> tuple[str, ...]:
         db = self.database
@@ -151,21 +143,16 @@ class SynthesisScreen(Screen):
         db = self.database
         if db is None or index >= len(names) or self.item is None or self.view.playback is None:
             return
-        from engine import quat
         from engine.control.actions import Unreachable
 
         shown = int(self.view.playback.frame)
         try:
             if not self.choice_mode or self.live is None:
-                frame = graph.frame_at(db, self.item, shown)
-                if frame is None:
+                started = graph.request_from(db, self.seed, self.item, shown, names[index])
+                if started is None:
                     return
-                m = self.item.motion
-                live = graph.LiveWalk(
-                    db, self.seed, frame, m.root[shown][[0, 2]], float(quat.yaw(m.rotations[shown][0]))
-                )
-                plan = live.request(names[index], 0)
-                self.live, self.choice_mode = live, True
+                self.live, plan = started
+                self.choice_mode = True
                 self.requested_at = 0
                 self._play(self.live.item())
                 if self.view.playback is not None:
