@@ -125,7 +125,7 @@ def test_the_steering_screen_plays_an_action_asked_for_and_steers_on(archive):
     asyncio.run(run())
 
 
-def test_an_action_key_on_the_player_reaches_its_label(archive):
+def test_an_action_key_on_the_player_reaches_its_label_and_the_provenance_line_shows_its_clip(archive):
     clock = ManualClock()
     fps = 30.0
 
@@ -148,5 +148,13 @@ def test_an_action_key_on_the_player_reaches_its_label(archive):
                 await pilot.pause(0.01)
             else:
                 raise AssertionError("run never showed on the Player")
+            await pilot.press("space")  # paused: the status and provenance lines show the frame on screen
+            await pilot.pause(0.05)
+            shown = screen.view.playback.index
+            f = graph.frame_at(db, screen.item, shown)
+            clip = db.clip_names[int(db.clip_of_frame[f])].split("#")[0]
+            _, _, clip_frame, labels, _ = screen.item.provenance[shown]
+            assert "run" in labels.split(";")
+            assert f"from {clip} frame {clip_frame} · " in screen_text(app)
 
     asyncio.run(run())

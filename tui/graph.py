@@ -213,12 +213,22 @@ def segments_of_path(db, path: np.ndarray) -> tuple[Segment, ...]:
     return tuple(out)
 
 
+def synthesized(db, motion, title: str, path: np.ndarray) -> PlayItem:
+    """A played item of synthesized motion: its segments and provenance rows (once per item)."""
+    from engine.synthesis import provenance
+    from engine.synthesis.walk import blend_window
+
+    path = np.asarray(path)
+    rows = provenance.rows(db, path, blend_window(db, path))
+    return PlayItem(motion, title, segments_of_path(db, path), tuple(rows))
+
+
 def random_walk(db, seed: int, seconds: float) -> PlayItem:
     _, synthesis = _modules()
     frames = max(2, int(round(seconds * db.settings.fps)))
     path = synthesis.random_walk(db, frames, seed=seed)
     motion = synthesis.render_path(db, path)
-    return PlayItem(motion, f"random walk, seed {seed}", segments_of_path(db, path))
+    return synthesized(db, motion, f"random walk, seed {seed}", path)
 
 
 @dataclass(frozen=True)
@@ -295,9 +305,7 @@ class LiveWalk:
         """The played window (the last WINDOW_SECONDS), or the whole walk (for saving)."""
         a = 0 if whole else self.start
         motion = self.db.skeleton_motion(np.stack(self.rotations[a:]), np.stack(self.roots[a:]))
-        return PlayItem(
-            motion, f"choice mode, seed {self.seed}", segments_of_path(self.db, np.asarray(self.frames[a:]))
-        )
+        return synthesized(self.db, motion, f"choice mode, seed {self.seed}", np.asarray(self.frames[a:]))
 
     def trim(self) -> int:
         """Slide the window so playback stays cheap on a long walk; returns frames dropped."""

@@ -87,11 +87,13 @@ class Segment:
 
 @dataclass(frozen=True)
 class PlayItem:
-    """What a player view plays: a motion, a title and, for synthesis, its segments."""
+    """What a player view plays: a motion, a title and, for synthesis, its segments and
+    provenance (engine.synthesis.provenance's rows, one per frame: computed once per item)."""
 
     motion: Any  # engine.Motion
     title: str
     segments: tuple[Segment, ...] = ()
+    provenance: tuple[tuple[int, str, int, str, int], ...] = ()
 
     def segment_at(self, frame: int) -> Segment | None:
         for s in self.segments:

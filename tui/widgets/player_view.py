@@ -30,7 +30,7 @@ STATUS_SECONDS = 0.1  # while playing, the status line and the timeline move at 
 class PlayerView(Vertical, can_focus=True):
     DEFAULT_CSS = """
     PlayerView { height: 1fr; }
-    PlayerView > #status { height: 1; color: $text-muted; }
+    PlayerView > #status, PlayerView > #provenance { height: 1; color: $text-muted; }
     PlayerView:focus > Viewport { border: none; }
     """
     BINDINGS = [
@@ -88,6 +88,7 @@ class PlayerView(Vertical, can_focus=True):
         yield Viewport(self.graphics, id="viewport")
         yield Timeline(id="timeline")
         yield Static(id="status")
+        yield Static(id="provenance")  # synthesized motion only: where the frame on screen comes from
 
     def on_mount(self) -> None:
         self._last_time = self.clock()
@@ -144,6 +145,7 @@ class PlayerView(Vertical, can_focus=True):
         else:
             self.playback = Playback(motion.num_frames, motion.fps)
         self._last_time = self.clock()
+        self.query_one("#provenance", Static).display = bool(item.provenance)
         marks = tuple(s.start for s in item.segments[1:])
         self.query_one(Timeline).set_state(self.playback.index, self.playback.num_frames, marks)
         self._shown_frame = -1
@@ -226,6 +228,14 @@ class PlayerView(Vertical, can_focus=True):
         t.append(where)
         t.append(f"  {self.camera.describe()}")
         self.query_one("#status", Static).update(t, layout=False)  # one line: no layout per frame
+        if item.provenance and pb.index < len(item.provenance):
+            _, clip, clip_frame, labels, blend = item.provenance[pb.index]
+            p = Text(no_wrap=True, overflow="ellipsis")
+            p.append(f"from {printable(clip)}", style="cyan")
+            p.append(f" frame {clip_frame}")
+            p.append(f" · {printable(labels.replace(';', ', '))}" if labels else " · no label")
+            p.append(" · blended" if blend else "", style="yellow")
+            self.query_one("#provenance", Static).update(p, layout=False)
 
     def on_timeline_seek(self, message: Timeline.Seek) -> None:
         if self.playback:
