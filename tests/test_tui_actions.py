@@ -158,3 +158,32 @@ def test_an_action_key_on_the_player_reaches_its_label_and_the_provenance_line_s
             assert f"from {clip} frame {clip_frame} · " in screen_text(app)
 
     asyncio.run(run())
+
+
+def test_the_script_editor_refuses_an_unknown_label_and_plays_a_script_whose_provenance_matches_it(archive):
+    async def run():
+        app = AvatarApp(archive, clock=ManualClock(), start_daemon=False, renderer="sketch")
+        async with app.run_test(size=(80, 24)) as pilot:
+            assert await until(pilot, seconds=15.0, predicate=lambda: app.session.database is not None)
+            await pilot.press("s")
+            screen = app.screen
+            assert await until(pilot, seconds=15.0, predicate=lambda: screen.item is not None)
+            await pilot.press("t")
+            await pilot.press(*"walk 2, fly")
+            await pilot.pause(0.05)
+            assert type(app.screen).__name__ == "AskDialog"
+            error = str(app.screen.query_one("#error").render())
+            assert "labelled 'fly'; its labels: jump, run, walk" in error, error
+            await pilot.press(*["backspace"] * 3, *"run 2, jump", "enter")
+            assert await until(pilot, predicate=lambda: screen.item.title.startswith("script:"))
+            item = screen.item
+            assert [s[2] for s in item.spans] == ["walk", "run", "jump"]
+            wanted = {t: name for a, b, name in item.spans for t in range(a, b)}
+            rows = [r for r in item.provenance if not r[4]]
+            share = np.mean([wanted[r[0]] in r[3].split(";") for r in rows])
+            print(f"script frames outside blends carrying the label asked for: {share:.0%}")
+            assert share >= 0.9
+            await pilot.pause(0.05)
+            assert "▏walk" in screen_text(app) and "▏run" in screen_text(app)
+
+    asyncio.run(run())

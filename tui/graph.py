@@ -213,6 +213,29 @@ def segments_of_path(db, path: np.ndarray) -> tuple[Segment, ...]:
     return tuple(out)
 
 
+def check_script(db, text: str) -> str:
+    """What is wrong with a script for this database, in plain words ("" when it can be played):
+    the CLI's parser (engine.synthesis.script), its errors without the option's name."""
+    from engine.synthesis import script
+
+    try:
+        script.timeline(db, script.parse_script(text))
+    except script.ScriptError as exc:
+        return str(exc).removeprefix("--script: ").removeprefix("--script ")
+    return ""
+
+
+def script_item(db, text: str, seed: int = 0) -> PlayItem:
+    """The motion of a script (engine.synthesis.script.play_script), its segments as spans."""
+    from engine.synthesis import script
+
+    r = script.play_script(db, text, seed=seed)
+    cuts = np.concatenate([[0], np.flatnonzero(r.want[1:] != r.want[:-1]) + 1, [len(r.want)]])
+    spans = tuple((int(a), int(b), r.labels[int(r.want[a])]) for a, b in zip(cuts[:-1], cuts[1:], strict=True))
+    item = synthesized(db, r.motion, f"script: {text}", r.path)
+    return PlayItem(item.motion, item.title, item.segments, item.provenance, spans)
+
+
 def synthesized(db, motion, title: str, path: np.ndarray) -> PlayItem:
     """A played item of synthesized motion: its segments and provenance rows (once per item)."""
     from engine.synthesis import provenance

@@ -94,6 +94,7 @@ class PlayItem:
     title: str
     segments: tuple[Segment, ...] = ()
     provenance: tuple[tuple[int, str, int, str, int], ...] = ()
+    spans: tuple[tuple[int, int, str], ...] = ()  # a script's segments: (start, stop, label)
 
     def segment_at(self, frame: int) -> Segment | None:
         for s in self.segments:

@@ -17,9 +17,10 @@ class AskDialog(ModalScreen[str | None]):
     """
     BINDINGS = [Binding("escape", "dismiss_none", "Cancel")]
 
-    def __init__(self, title: str, value: str = "", hint: str = "", validate=None) -> None:
+    def __init__(self, title: str, value: str = "", hint: str = "", validate=None, as_you_type: bool = False) -> None:
         super().__init__()
         self.title_text, self.value, self.hint, self.validate_value = title, value, hint, validate
+        self.as_you_type = as_you_type  # validate on each change, not only on Enter
 
     def compose(self) -> ComposeResult:
         with Vertical():
@@ -27,6 +28,10 @@ class AskDialog(ModalScreen[str | None]):
             yield Input(self.value, id="answer")
             yield Static(self.hint or "Enter to confirm, Esc to cancel", markup=False, classes="hint")
             yield Static("", id="error", markup=False)
+
+    def on_input_changed(self, event: Input.Changed) -> None:
+        if self.as_you_type and self.validate_value is not None:
+            self.query_one("#error", Static).update(self.validate_value(event.value.strip()))
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
         value = event.value.strip()

@@ -77,6 +77,7 @@ class SynthesisScreen(Screen):
         Binding("e", "seed", "Seed"),
         Binding("m", "choice_mode", "Choice mode"),
         Binding("w", "save", "Save"),
+        Binding("t", "script", "Script", show=False),
         *[Binding(str(i), f"pick({i - 1})", f"Take {i}", show=False) for i in range(1, 10)],
         *action_keys.BINDINGS,
     ]
@@ -129,7 +130,7 @@ class SynthesisScreen(Screen):
             t.append("\n")
         if note:
             t.append(printable(note) + "\n")
-        t.append("n walk · e seed · m choices · w save", style="dim")
+        t.append("n walk · e seed · m choices · t script · w save", style="dim")
         self.query_one("#synth-state", Static).update(t)
         self.query_one("#synth-actions", Static).update(action_keys_text(self.action_labels()))
 
@@ -220,6 +221,46 @@ class SynthesisScreen(Screen):
                     self.action_randomize(self.seed)
 
         self.app.push_screen(AskDialog("Seed for the random walk:", str(self.seed), validate=_int_or_error), done)
+
+    # ---- scripts (engine.synthesis.script, as `avatar synth --script`) ------------------
+    def action_script(self) -> None:
+        """A script ("walk 4, run 3, jump"), checked as it is typed against the database's labels, played."""
+        db = self.database
+        if db is None:
+            self.show_state("no database yet")
+            return
+
+        def check(text: str) -> str:
+            return graph.check_script(db, text) if text else "write LABEL SECONDS items, e.g. walk 4, run 3, jump"
+
+        def done(text: str | None) -> None:
+            if text:
+                self.script = text
+                self.choice_mode, self.live, self.choices = False, None, []
+                self.show_choices()
+                self.show_state("solving the script…")
+                self.run_worker(lambda: self._solve(db, text), thread=True, exclusive=True, group="walk")
+
+        labels = ", ".join(printable(n) for n in graph.label_names(db)) or "none"
+        self.app.push_screen(
+            AskDialog(
+                f"Script (labels: {labels}):",
+                getattr(self, "script", ""),
+                hint="LABEL SECONDS, ... (a bare label: one occurrence) · Enter plays it, Esc cancels",
+                validate=check,
+                as_you_type=True,
+            ),
+            done,
+        )
+
+    def _solve(self, db, text: str) -> None:
+        try:
+            item = graph.script_item(db, text, self.seed)
+        except Exception as exc:  # an AvatarError says what to change; anything else is shown, not raised
+            self.app.call_from_thread(self.show_state, f"script: {exc}")
+            return
+        self.app.call_from_thread(self._play, item)
+        self.app.call_from_thread(self.show_state, f"script: {text}")
 
     # ---- choice mode -----------------------------------------------------------------
     def action_choice_mode(self) -> None:

@@ -20,7 +20,7 @@ from ..clock import Clock
 from ..messages import FrameShown, PlayItem
 from ..playback import Playback
 from ..render_thread import RenderRequest, RenderThread
-from .timeline import Timeline
+from .timeline import Spans, Timeline
 from .viewport import Viewport
 
 TICK = 1 / 30  # the default tick (30 pictures a second)
@@ -86,6 +86,7 @@ class PlayerView(Vertical, can_focus=True):
 
     def compose(self) -> ComposeResult:
         yield Viewport(self.graphics, id="viewport")
+        yield Spans(id="spans")
         yield Timeline(id="timeline")
         yield Static(id="status")
         yield Static(id="provenance")  # synthesized motion only: where the frame on screen comes from
@@ -146,6 +147,7 @@ class PlayerView(Vertical, can_focus=True):
             self.playback = Playback(motion.num_frames, motion.fps)
         self._last_time = self.clock()
         self.query_one("#provenance", Static).display = bool(item.provenance)
+        self.query_one(Spans).set_spans(item.spans, motion.num_frames)
         marks = tuple(s.start for s in item.segments[1:])
         self.query_one(Timeline).set_state(self.playback.index, self.playback.num_frames, marks)
         self._shown_frame = -1

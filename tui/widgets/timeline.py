@@ -1,4 +1,5 @@
-"""A scrub-able timeline: position, transition marks, click or drag to seek."""
+"""A scrub-able timeline: position, transition marks, click or drag to seek; and the spans
+row over it: a script's segments, each label's name over its frames."""
 
 from __future__ import annotations
 
@@ -59,3 +60,38 @@ class Timeline(Widget, can_focus=False):
     def on_mouse_move(self, event: events.MouseMove) -> None:
         if event.button:
             self._seek_to(event.x)
+
+
+class Spans(Widget, can_focus=False):
+    """One line over the timeline: each span's name (escaped: names are data) where it starts, cut at the next."""
+
+    DEFAULT_CSS = """
+    Spans { height: 1; width: 1fr; color: $text-muted; }
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.spans: tuple[tuple[int, int, str], ...] = ()
+        self.num_frames = 1
+
+    def set_spans(self, spans: tuple[tuple[int, int, str], ...], num_frames: int) -> None:
+        self.spans, self.num_frames = spans, max(1, num_frames)
+        self.display = bool(spans)
+        self.refresh()
+
+    def render(self) -> Text:
+        from engine.text import printable
+
+        width = max(1, self.size.width)
+        text = Text(no_wrap=True, overflow="crop")
+        at = 0
+        for a, b, name in self.spans:
+            col = min(width, int(a * width / self.num_frames))
+            end = min(width, max(col + 1, int(b * width / self.num_frames)))
+            if col < at:
+                continue
+            text.append(" " * (col - at))
+            cell = ("▏" + printable(name))[: end - col].ljust(end - col)
+            text.append(cell, style="bold")
+            at = end
+        return text
