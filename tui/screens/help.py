@@ -47,6 +47,7 @@ dialogs and this help.
 | `c` | camera tracking on / off |
 | `r` | reset the camera |
 | `h` | the skeleton of what plays (Player) |
+| `F2`–`F9` | ask for the database's labels (the row of keys on screen; with a database) |
 
 ## Skeleton
 The clip's joint tree: each joint's canonical name (or *unmapped*), channels and offset; the maximal-skeleton joints the clip lacks; the converter's warnings. `↑ ↓` select a joint (it lights up on the avatar), `enter` fold / unfold, `e` expand all, `esc` back.
@@ -55,7 +56,7 @@ The clip's joint tree: each joint's canonical name (or *unmapped*), channels and
 `← →` turn left / right, `↑ ↓` faster / slower, `space` stop, `r` reset. `m` path mode: arrows move the cursor on the top-down map, `enter` (or a mouse click) drops a point, `backspace` undoes one, `c` clears, `f` walks the path, `esc` back to steering; `+` `-` zoom the map.
 
 ## Synthesis
-`n` new random walk (seed shown; `e` to set it), `m` choice mode on / off, `1`–`9` take that upcoming transition, `w` save the motion as BVH, glTF (`.glb`, `.gltf`) or FBX (`.fbx`, through Blender) (then: a rig to write it onto, or empty for the maximal skeleton).
+`n` new random walk (seed shown; `e` to set it), `m` choice mode on / off, `1`–`9` take that upcoming transition, `t` a script ("walk 4, run 3, jump": checked as you type, Enter plays it), `w` save the motion as BVH, glTF (`.glb`, `.gltf`) or FBX (`.fbx`, through Blender) (then: a rig to write it onto, or empty for the maximal skeleton).
 """
 
 
