@@ -218,12 +218,45 @@ def segments_of_path(db, path: np.ndarray) -> tuple[Segment, ...]:
     return tuple(out)
 
 
+def check_script(db, text: str) -> str:
+    """What is wrong with a script for this database, in plain words ("" when it can be played):
+    the CLI's parser (engine.synthesis.script), its errors without the option's name."""
+    from engine.synthesis import script
+
+    try:
+        script.timeline(db, script.parse_script(text))
+    except script.ScriptError as exc:
+        return str(exc).removeprefix("--script: ").removeprefix("--script ")
+    return ""
+
+
+def script_item(db, text: str, seed: int = 0) -> PlayItem:
+    """The motion of a script (engine.synthesis.script.play_script), its segments as spans."""
+    from engine.synthesis import script
+
+    r = script.play_script(db, text, seed=seed)
+    cuts = np.concatenate([[0], np.flatnonzero(r.want[1:] != r.want[:-1]) + 1, [len(r.want)]])
+    spans = tuple((int(a), int(b), r.labels[int(r.want[a])]) for a, b in zip(cuts[:-1], cuts[1:], strict=True))
+    item = synthesized(db, r.motion, f"script: {text}", r.path)
+    return replace(item, spans=spans)
+
+
+def synthesized(db, motion, title: str, path: np.ndarray) -> PlayItem:
+    """A played item of synthesized motion: its segments and provenance rows (once per item)."""
+    from engine.synthesis import provenance
+    from engine.synthesis.walk import blend_window
+
+    path = np.asarray(path)
+    rows = provenance.rows(db, path, blend_window(db, path))
+    return PlayItem(motion, title, segments_of_path(db, path), frames=path, provenance=tuple(rows))
+
+
 def random_walk(db, seed: int, seconds: float) -> PlayItem:
     _, synthesis = _modules()
     frames = max(2, int(round(seconds * db.settings.fps)))
     path = synthesis.random_walk(db, frames, seed=seed)
     motion = synthesis.render_path(db, path)
-    return PlayItem(motion, f"random walk, seed {seed}", segments_of_path(db, path), path)
+    return synthesized(db, motion, f"random walk, seed {seed}", path)
 
 
 def clean_feet(db, item: PlayItem):
@@ -280,6 +313,21 @@ def shares(probabilities) -> list[int]:
     return [int(v) for v in out]
 
 
+def request_from(db, seed: int, item: PlayItem, shown: int, label: str):
+    """An action request from the frame on screen of a played item (not yet a live walk): a
+    LiveWalk that starts at that frame, where the avatar stands and faces, planned to `label`.
+    Returns (walk, plan), or None when the frame is not the database's;
+    engine.control.actions.Unreachable says why the label cannot be reached."""
+    from engine import quat
+
+    frame = frame_at(db, item, shown)
+    if frame is None:
+        return None
+    m = item.motion
+    live = LiveWalk(db, seed, frame, m.root[shown][[0, 2]], float(quat.yaw(m.rotations[shown][0])))
+    return live, live.request(label, 0)
+
+
 class LiveWalk:
     """Choice mode: a walk that grows as it plays (engine.synthesis.Walker). `choices(k)`
     lists the transitions ahead of its end, `take(choice)` walks on through that one,
@@ -310,8 +358,7 @@ class LiveWalk:
         """The played window (the last WINDOW_SECONDS), or the whole walk (for saving)."""
         a = 0 if whole else self.start
         motion = self.db.skeleton_motion(np.stack(self.rotations[a:]), np.stack(self.roots[a:]))
-        frames = np.asarray(self.frames[a:])
-        return PlayItem(motion, f"choice mode, seed {self.seed}", segments_of_path(self.db, frames), frames)
+        return synthesized(self.db, motion, f"choice mode, seed {self.seed}", np.asarray(self.frames[a:]))
 
     def trim(self) -> int:
         """Slide the window so playback stays cheap on a long walk; returns frames dropped."""

@@ -88,12 +88,15 @@ class Segment:
 
 @dataclass(frozen=True)
 class PlayItem:
-    """What a player view plays: a motion, a title and, for synthesis, its segments."""
+    """What a player view plays: a motion, a title and, for synthesis, its segments and
+    provenance (engine.synthesis.provenance's rows, one per frame: computed once per item)."""
 
     motion: Any  # engine.Motion
     title: str
     segments: tuple[Segment, ...] = ()
     frames: Any = None  # synthesis: (F,) the database frame shown at each output frame
+    provenance: tuple[tuple[int, str, int, str, int], ...] = ()
+    spans: tuple[tuple[int, int, str], ...] = ()  # a script's segments: (start, stop, label)
 
     def segment_at(self, frame: int) -> Segment | None:
         for s in self.segments:

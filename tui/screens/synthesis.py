@@ -24,6 +24,8 @@ from engine.text import printable
 
 from .. import graph
 from ..messages import DatabaseReady, FrameShown, Progress
+from ..widgets import action_keys
+from ..widgets.action_keys import action_keys_text
 from ..widgets.footer import KeysFooter
 from ..widgets.minimap import RootMiniMap
 from ..widgets.player_view import PlayerView
@@ -103,8 +105,9 @@ class SynthesisScreen(Screen):
         Binding("e", "seed", "Seed"),
         Binding("m", "choice_mode", "Choice mode"),
         Binding("w", "save", "Save"),
+        Binding("t", "script", "Script", show=False),
         *[Binding(str(i), f"pick({i - 1})", f"Take {i}", show=False) for i in range(1, 10)],
-        *[Binding(f"f{i}", f"request({i - 2})", f"Action {i - 1}", show=False) for i in range(2, 10)],
+        *action_keys.BINDINGS,
     ]
 
     def __init__(self, view_args: dict, **kwargs) -> None:
@@ -159,19 +162,9 @@ class SynthesisScreen(Screen):
             t.append("\n")
         if note:
             t.append(printable(note) + "\n")
-        t.append("n walk · e seed · m choices · w save", style="dim")
+        t.append("n walk · e seed · m choices · t script · w save", style="dim")
         self.query_one("#synth-state", Static).update(t)
-        self.query_one("#synth-actions", Static).update(self._actions_text())
-
-    def _actions_text(self) -> Text:
-        """The row of action keys: F2 the first label, F3 the next..."""
-        t = Text()
-        for i, name in enumerate(self.action_labels()):
-            if i:
-                t.append(" · ", style="dim")
-            t.append(f"F{i + 2}", style="bold reverse")
-            t.append(f" {printable(name)}")
-        return t
+        self.query_one("#synth-actions", Static).update(action_keys_text(self.action_labels()))
 
     def action_labels(self) -> tuple[str, ...]:
         db = self.database
@@ -183,21 +176,16 @@ class SynthesisScreen(Screen):
         db = self.database
         if db is None or index >= len(names) or self.item is None or self.view.playback is None:
             return
-        from engine import quat
         from engine.control.actions import Unreachable
 
         shown = int(self.view.playback.frame)
         try:
             if not self.choice_mode or self.live is None:
-                frame = graph.frame_at(db, self.item, shown)
-                if frame is None:
+                started = graph.request_from(db, self.seed, self.item, shown, names[index])
+                if started is None:
                     return
-                m = self.item.motion
-                live = graph.LiveWalk(
-                    db, self.seed, frame, m.root[shown][[0, 2]], float(quat.yaw(m.rotations[shown][0]))
-                )
-                plan = live.request(names[index], 0)
-                self.live, self.choice_mode = live, True
+                self.live, plan = started
+                self.choice_mode = True
                 self.requested_at = 0
                 self._play(self.live.item())
                 if self.view.playback is not None:
@@ -271,6 +259,46 @@ class SynthesisScreen(Screen):
                     self.action_randomize(self.seed)
 
         self.app.push_screen(AskDialog("Seed for the random walk:", str(self.seed), validate=_int_or_error), done)
+
+    # ---- scripts (engine.synthesis.script, as `avatar synth --script`) ------------------
+    def action_script(self) -> None:
+        """A script ("walk 4, run 3, jump"), checked as it is typed against the database's labels, played."""
+        db = self.database
+        if db is None:
+            self.show_state("no database yet")
+            return
+
+        def check(text: str) -> str:
+            return graph.check_script(db, text) if text else "write LABEL SECONDS items, e.g. walk 4, run 3, jump"
+
+        def done(text: str | None) -> None:
+            if text:
+                self.script = text
+                self.choice_mode, self.live, self.choices = False, None, []
+                self.show_choices()
+                self.show_state("solving the script…")
+                self.run_worker(lambda: self._solve(db, text), thread=True, exclusive=True, group="walk")
+
+        labels = ", ".join(printable(n) for n in graph.label_names(db)) or "none"
+        self.app.push_screen(
+            AskDialog(
+                f"Script (labels: {labels}):",
+                getattr(self, "script", ""),
+                hint="LABEL SECONDS, ... (a bare label: one occurrence) · Enter plays it, Esc cancels",
+                validate=check,
+                as_you_type=True,
+            ),
+            done,
+        )
+
+    def _solve(self, db, text: str) -> None:
+        try:
+            item = graph.script_item(db, text, self.seed)
+        except Exception as exc:  # an AvatarError says what to change; anything else is shown, not raised
+            self.app.call_from_thread(self.show_state, f"script: {exc}")
+            return
+        self.app.call_from_thread(self._play, item)
+        self.app.call_from_thread(self.show_state, f"script: {text}")
 
     # ---- choice mode -----------------------------------------------------------------
     def action_choice_mode(self) -> None:

@@ -21,7 +21,7 @@ from ..clock import Clock
 from ..messages import FrameShown, PlayItem
 from ..playback import Playback
 from ..render_thread import RenderRequest, RenderThread
-from .timeline import Timeline
+from .timeline import Spans, Timeline
 from .viewport import Viewport
 
 TICK = 1 / 30  # the default tick (30 pictures a second)
@@ -39,7 +39,7 @@ PICTURE_CPU_SHARE = 0.3
 class PlayerView(Vertical, can_focus=True):
     DEFAULT_CSS = """
     PlayerView { height: 1fr; }
-    PlayerView > #status { height: 1; color: $text-muted; }
+    PlayerView > #status, PlayerView > #provenance { height: 1; color: $text-muted; }
     PlayerView:focus > Viewport { border: none; }
     """
     BINDINGS = [
@@ -97,8 +97,10 @@ class PlayerView(Vertical, can_focus=True):
 
     def compose(self) -> ComposeResult:
         yield Viewport(self.graphics, id="viewport")
+        yield Spans(id="spans")
         yield Timeline(id="timeline")
         yield Static(id="status")
+        yield Static(id="provenance")  # synthesized motion only: where the frame on screen comes from
 
     def on_mount(self) -> None:
         self._last_time = self.clock()
@@ -155,6 +157,8 @@ class PlayerView(Vertical, can_focus=True):
         else:
             self.playback = Playback(motion.num_frames, motion.fps)
         self._last_time = self.clock()
+        self.query_one("#provenance", Static).display = bool(item.provenance)
+        self.query_one(Spans).set_spans(item.spans, motion.num_frames)
         marks = tuple(s.start for s in item.segments[1:])
         self.query_one(Timeline).set_state(self.playback.index, self.playback.num_frames, marks)
         self._shown_frame = -1
@@ -242,6 +246,14 @@ class PlayerView(Vertical, can_focus=True):
         t.append(where)
         t.append(f"  {self.camera.describe()}")
         self.query_one("#status", Static).update(t, layout=False)  # one line: no layout per frame
+        if item.provenance and pb.index < len(item.provenance):
+            _, clip, clip_frame, labels, blend = item.provenance[pb.index]
+            p = Text(no_wrap=True, overflow="ellipsis")
+            p.append(f"from {printable(clip)}", style="cyan")
+            p.append(f" frame {clip_frame}")
+            p.append(f" · {printable(labels.replace(';', ', '))}" if labels else " · no label")
+            p.append(" · blended" if blend else "", style="yellow")
+            self.query_one("#provenance", Static).update(p, layout=False)
 
     def on_timeline_seek(self, message: Timeline.Seek) -> None:
         if self.playback:
