@@ -79,6 +79,8 @@ class ArchiveServer(ThreadingHTTPServer):
         self.verbose = verbose
         self.log = log or sys.stderr
         self._slots = threading.BoundedSemaphore(max_connections)
+        self._held: set = set()  # the requests holding a slot (freed once, whichever side frees it)
+        self._held_lock = threading.Lock()
         if ":" in host:  # an IPv6 address, e.g. ::1
             self.address_family = socket.AF_INET6
         super().__init__((host, port), Handler)
@@ -97,17 +99,27 @@ class ArchiveServer(ThreadingHTTPServer):
                 pass
             self.shutdown_request(request)
             return
+        with self._held_lock:
+            self._held.add(request)
         try:
             super().process_request(request, client_address)
-        except BaseException:
-            self._slots.release()
+        except BaseException:  # e.g. Ctrl-C while the thread starts: it may have started and freed it
+            self._free(request)
             raise
 
     def process_request_thread(self, request, client_address) -> None:
         try:
             super().process_request_thread(request, client_address)
         finally:
-            self._slots.release()
+            self._free(request)
+
+    def _free(self, request) -> None:
+        """Give back the slot `request` holds, once."""
+        with self._held_lock:
+            if request not in self._held:
+                return
+            self._held.discard(request)
+        self._slots.release()
 
 
 class Handler(BaseHTTPRequestHandler):
