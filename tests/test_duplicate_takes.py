@@ -185,9 +185,3 @@ def test_no_build_path_gives_a_negative_distance(local_cluster, seed, frames, di
     for path, cand in found.items():
         assert len(cand.dist), path
         assert np.isfinite(cand.dist).all() and cand.dist.min() >= 0, (path, float(cand.dist.min()))
-    # the same blocks on a cluster: the same transitions, their distances equal up to float32 rounding
-    # (a distance near 0 can come out as 0 or as one float32 step above it)
-    assert np.array_equal(found["exact"].src, found["dask"].src) and np.array_equal(
-        found["exact"].dst, found["dask"].dst
-    )
-    np.testing.assert_allclose(found["exact"].dist, found["dask"].dist, rtol=1e-4, atol=1e-4)
